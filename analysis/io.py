@@ -1,0 +1,214 @@
+"""Atomic results I/O: NetCDF datasets and JSON, written through a temp file and renamed.
+
+Every writer creates ``.<name>.<random>.tmp`` in the destination's directory,
+writes and ``fsync``s it, then ``os.replace``s it onto the destination. The
+rename is atomic on POSIX and Windows within one file system, so a crash
+leaves either the old file or the new one, never a half-written file; a sweep
+can treat "file exists" as "result complete". A failed write removes its temp
+file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import tempfile
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
+from enum import Enum
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from singletrack.errors import ConfigError
+
+__all__ = ["atomic_path", "save_dataset", "load_dataset", "save_json", "load_json", "netcdf_safe", "to_jsonable"]
+
+_TMP_SUFFIX = ".tmp"
+
+
+@contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temp path next to ``path``; on success it replaces ``path`` atomically.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        Destination. Its parent directory is created if missing.
+
+    Yields
+    ------
+    pathlib.Path
+        Temp file in the same directory, named ``.<name>.<random>.tmp``; a
+        writer that infers the format from the suffix must be told the format.
+
+    Notes
+    -----
+    If the body raises, the temp file is removed and the destination is left
+    untouched.
+    """
+    dest = Path(path)
+    if dest.name == "" or dest.is_dir():
+        raise ConfigError(f"path = {str(path)!r} is a directory; accepted: a file path")
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=_TMP_SUFFIX, dir=dest.parent)
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        yield tmp
+        with open(tmp, "rb+") as fh:  # flush file contents to disk before the rename makes them visible
+            os.fsync(fh.fileno())
+        os.replace(tmp, dest)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    _fsync_dir(dest.parent)
+
+
+def _fsync_dir(directory: Path) -> None:
+    # Makes the rename itself durable; not supported on every platform/file system.
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+# --------------------------------------------------------------------------- attributes / JSON
+def to_jsonable(obj: Any) -> Any:
+    """Convert ``obj`` to plain JSON types.
+
+    numpy scalars and arrays -> Python numbers and lists; dataclasses -> dicts;
+    Enums -> their value; Paths -> str; sets/tuples -> lists; non-finite floats
+    -> None (strict JSON has no NaN/inf). Mapping keys become str.
+
+    Raises
+    ------
+    ConfigError
+        For an object with no JSON representation (named with its type).
+    """
+    if obj is None or isinstance(obj, (bool, str)):
+        return obj
+    if isinstance(obj, (np.bool_,)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        val = float(obj)
+        return val if math.isfinite(val) else None
+    if isinstance(obj, Enum):
+        return to_jsonable(obj.value)
+    if isinstance(obj, os.PathLike):
+        return os.fspath(obj)
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: to_jsonable(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, Mapping):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, np.ndarray):
+        return [to_jsonable(v) for v in obj.tolist()] if obj.ndim else to_jsonable(obj.item())
+    if isinstance(obj, (list, tuple)):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, (set, frozenset)):
+        return sorted((to_jsonable(v) for v in obj), key=repr)
+    if isinstance(obj, complex):
+        raise ConfigError(f"to_jsonable: complex value {obj!r} has no JSON form; store real and imag parts")
+    raise ConfigError(f"to_jsonable: object of type {type(obj).__name__} has no JSON form")
+
+
+def _safe_attr(value: Any) -> Any:
+    """One attribute value as a NetCDF-storable type (str, int, float, 1-D numeric array)."""
+    if isinstance(value, (bool, np.bool_)):
+        return json.dumps(bool(value))  # "true"/"false": NetCDF has no bool attribute type
+    if isinstance(value, (str, int, float, np.integer, np.floating)):
+        return value
+    if isinstance(value, np.ndarray) and value.ndim == 1 and value.dtype.kind in "iuf":
+        return value
+    if isinstance(value, (list, tuple)) and value and all(
+        isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_)) for v in value
+    ):
+        return np.asarray(value)
+    return json.dumps(to_jsonable(value), sort_keys=True)
+
+
+def netcdf_safe(ds: xr.Dataset) -> xr.Dataset:
+    """Shallow copy of ``ds`` whose global, variable and coordinate attributes are NetCDF-storable.
+
+    bools -> ``"true"``/``"false"``; dicts, None, nested or string lists,
+    dataclasses -> JSON strings; numbers, strings and 1-D numeric arrays are
+    kept. Data are not copied.
+    """
+    out = ds.copy(deep=False)
+    out.attrs = {str(k): _safe_attr(v) for k, v in ds.attrs.items()}
+    for name in list(out.variables):
+        out[name].attrs = {str(k): _safe_attr(v) for k, v in ds[name].attrs.items()}
+    return out
+
+
+# --------------------------------------------------------------------------- datasets
+def save_dataset(ds: xr.Dataset, path: str | os.PathLike) -> Path:
+    """Write ``ds`` to NetCDF-4 (h5netcdf engine) atomically.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+    path : str or PathLike
+        Destination, conventionally ``*.nc``. Parent directories are created.
+
+    Returns
+    -------
+    pathlib.Path
+        The destination.
+    """
+    if not isinstance(ds, xr.Dataset):
+        raise ConfigError(f"save_dataset: ds of type {type(ds).__name__}; accepted: xarray.Dataset")
+    dest = Path(path)
+    safe = netcdf_safe(ds)
+    with atomic_path(dest) as tmp:
+        safe.to_netcdf(tmp, engine="h5netcdf")
+    return dest
+
+
+def load_dataset(path: str | os.PathLike) -> xr.Dataset:
+    """Read a dataset written by `save_dataset` fully into memory and close the file.
+
+    Attributes stay as stored (JSON strings are not decoded). Time-unit
+    decoding is off: our ``time`` coordinate is plain seconds (``units="s"``).
+    """
+    src = Path(path)
+    if not src.is_file():
+        raise ConfigError(f"load_dataset: path = {str(path)!r} does not exist or is not a file")
+    with xr.open_dataset(src, engine="h5netcdf", decode_times=False, decode_timedelta=False) as ds:
+        return ds.load()
+
+
+# --------------------------------------------------------------------------- JSON
+def save_json(obj: Any, path: str | os.PathLike, *, indent: int = 2) -> Path:
+    """Write ``obj`` as strict JSON atomically (see `to_jsonable` for the conversions).
+
+    Returns
+    -------
+    pathlib.Path
+        The destination.
+    """
+    text = json.dumps(to_jsonable(obj), indent=indent, sort_keys=False, allow_nan=False)
+    dest = Path(path)
+    with atomic_path(dest) as tmp:
+        tmp.write_text(text + "\n", encoding="utf-8")
+    return dest
+
+
+def load_json(path: str | os.PathLike) -> Any:
+    """Read a JSON file written by `save_json`."""
+    src = Path(path)
+    if not src.is_file():
+        raise ConfigError(f"load_json: path = {str(path)!r} does not exist or is not a file")
+    return json.loads(src.read_text(encoding="utf-8"))

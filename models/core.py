@@ -1,0 +1,511 @@
+"""The `Model` abstraction: named states, controls, parameters and a CasADi right-hand side.
+
+One `Model` object feeds the simulator, the OCP transcription, the NMPC, the
+baselines and the analysis.  It holds
+
+* ordered, named, unit-carrying variable sets for states ``x``, controls ``u``
+  and parameters ``p`` (with bounds, and default values for ``p``);
+* the dynamics ``f: casadi.Function (x, u, p) -> xdot``;
+* named outputs (one ``casadi.Function`` with named outputs);
+* an optional mirror map (left/right symmetry) ``x -> S_x x``, ``u -> S_u u``;
+* discretizers (RK4 with substeps; CVODES/IDAS through ``casadi.integrator``).
+
+Variables are reached by name: ``model.x["phi_b"]`` is a `Variable` with its
+index, unit, bounds and CasADi symbol.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import casadi as ca
+import numpy as np
+
+from singletrack.errors import ConfigError, ModelError
+
+__all__ = ["Variable", "VariableSet", "Mirror", "IntegratorOptions", "Model"]
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One named scalar of a model.
+
+    Attributes
+    ----------
+    name : str
+        ASCII symbol name, as in the dissertation (``phi_b``, ``v_rx``).
+    index : int
+        Position in its vector.
+    unit : str
+        SI unit (``"rad"``, ``"m/s"``, ``"1"`` for dimensionless).
+    lower, upper : float
+        Bounds (``-inf``/``inf`` when unbounded).
+    sym : casadi.SX
+        The scalar symbol inside the model's symbolic vector.
+    description : str
+        One line of meaning.
+    """
+
+    name: str
+    index: int
+    unit: str
+    lower: float
+    upper: float
+    sym: ca.SX = field(repr=False, compare=False)
+    description: str = ""
+
+
+class VariableSet(Sequence):
+    """Ordered, immutable set of named variables backed by one CasADi SX vector."""
+
+    def __init__(
+        self,
+        kind: str,
+        sym: ca.SX,
+        names: Sequence[str],
+        units: Sequence[str] | None = None,
+        lower: Sequence[float] | None = None,
+        upper: Sequence[float] | None = None,
+        descriptions: Sequence[str] | None = None,
+    ) -> None:
+        n = sym.numel()
+        if sym.size2() != 1 and n > 0:
+            raise ModelError(f"{kind}: symbol must be a column vector, got shape {sym.shape}")
+        names = list(names)
+        if len(names) != n:
+            raise ModelError(f"{kind}: {len(names)} names given for a vector of size {n}")
+        if len(set(names)) != n:
+            dup = sorted({s for s in names if names.count(s) > 1})
+            raise ModelError(f"{kind}: duplicate names {dup}")
+        units = list(units) if units is not None else ["1"] * n
+        lower = list(lower) if lower is not None else [-math.inf] * n
+        upper = list(upper) if upper is not None else [math.inf] * n
+        descriptions = list(descriptions) if descriptions is not None else [""] * n
+        for label, seq in (("units", units), ("lower", lower), ("upper", upper), ("descriptions", descriptions)):
+            if len(seq) != n:
+                raise ModelError(f"{kind}: {label} has {len(seq)} entries, expected {n}")
+        self.kind = kind
+        self.sym = sym
+        self._vars = tuple(
+            Variable(names[i], i, units[i], float(lower[i]), float(upper[i]), sym[i], descriptions[i])
+            for i in range(n)
+        )
+        for v in self._vars:
+            if not v.lower <= v.upper:
+                raise ModelError(f"{kind} '{v.name}': lower bound {v.lower} exceeds upper bound {v.upper}")
+        self._index = {v.name: v.index for v in self._vars}
+
+    def __len__(self) -> int:
+        return len(self._vars)
+
+    def __getitem__(self, key):  # type: ignore[override]
+        if isinstance(key, str):
+            try:
+                return self._vars[self._index[key]]
+            except KeyError:
+                raise ModelError(f"unknown {self.kind} '{key}'; known: {list(self._index)}") from None
+        return self._vars[key]
+
+    def __contains__(self, key) -> bool:
+        return key in self._index
+
+    def index(self, name: str) -> int:  # type: ignore[override]
+        """Position of variable ``name``."""
+        return self[name].index
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(v.name for v in self._vars)
+
+    @property
+    def units(self) -> tuple[str, ...]:
+        return tuple(v.unit for v in self._vars)
+
+    @property
+    def lower(self) -> np.ndarray:
+        return np.array([v.lower for v in self._vars], dtype=float)
+
+    @property
+    def upper(self) -> np.ndarray:
+        return np.array([v.upper for v in self._vars], dtype=float)
+
+    def __repr__(self) -> str:
+        return f"VariableSet({self.kind}: {', '.join(self.names)})"
+
+
+@dataclass(frozen=True)
+class Mirror:
+    """Left/right mirror map ``x -> S_x x``, ``u -> S_u u`` with diagonal sign matrices.
+
+    A model has the symmetry when ``f(S_x x, S_u u, p) = S_x f(x, u, p)``.
+
+    Attributes
+    ----------
+    state_sign : tuple of float, shape (n_x,)
+        +1 for variables that keep their sign, -1 for those that flip.
+    control_sign : tuple of float, shape (n_u,)
+    """
+
+    state_sign: tuple[float, ...]
+    control_sign: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        for label, seq in (("state_sign", self.state_sign), ("control_sign", self.control_sign)):
+            if any(s not in (-1.0, 1.0) for s in seq):
+                raise ModelError(f"Mirror.{label} entries must be +1 or -1, got {seq}")
+
+    def state(self, x: np.ndarray) -> np.ndarray:
+        """Mirror image of states, shape (..., n_x)."""
+        return np.asarray(x) * np.asarray(self.state_sign)
+
+    def control(self, u: np.ndarray) -> np.ndarray:
+        """Mirror image of controls, shape (..., n_u)."""
+        return np.asarray(u) * np.asarray(self.control_sign)
+
+
+@dataclass(frozen=True)
+class IntegratorOptions:
+    """How a model is discretized over one interval.
+
+    Attributes
+    ----------
+    method : {"rk4", "cvodes", "idas"}
+        Fixed-step RK4 (``substeps`` steps per interval) or a SUNDIALS integrator.
+    substeps : int
+        RK4 steps per interval.
+    abstol, reltol : float
+        SUNDIALS tolerances.
+    max_num_steps : int
+        SUNDIALS step limit per interval.
+    """
+
+    method: Literal["rk4", "cvodes", "idas"] = "rk4"
+    substeps: int = 1
+    abstol: float = 1e-10
+    reltol: float = 1e-10
+    max_num_steps: int = 100000
+
+    def __post_init__(self) -> None:
+        if self.method not in ("rk4", "cvodes", "idas"):
+            raise ConfigError(f"IntegratorOptions.method = {self.method!r}; accepted: 'rk4', 'cvodes', 'idas'")
+        if int(self.substeps) != self.substeps or self.substeps < 1:
+            raise ConfigError(f"IntegratorOptions.substeps = {self.substeps!r}; accepted: integer >= 1")
+        for name in ("abstol", "reltol"):
+            val = getattr(self, name)
+            if not (val > 0 and math.isfinite(val)):
+                raise ConfigError(f"IntegratorOptions.{name} = {val!r}; accepted: finite > 0")
+
+
+def _as_list(value, n: int, label: str, default):
+    if value is None:
+        return [default] * n
+    if isinstance(value, Mapping):
+        raise ConfigError(f"{label} must be a sequence in variable order, got a mapping")
+    value = list(value)
+    if len(value) != n:
+        raise ModelError(f"{label} has {len(value)} entries, expected {n}")
+    return value
+
+
+class Model:
+    """A continuous-time model ``xdot = f(x, u, p)`` with named variables and outputs.
+
+    Build one with `Model.from_casadi`.
+
+    Attributes
+    ----------
+    name : str
+    x, u, p : VariableSet
+        States (n_x), controls (n_u), parameters (n_p).
+    f : casadi.Function
+        ``f(x, u, p) -> xdot`` with shapes (n_x,1), (n_u,1), (n_p,1) -> (n_x,1).
+    output_function : casadi.Function or None
+        ``h(x, u, p) -> {name: value}`` with named outputs.
+    output_units : dict
+        Unit of each output.
+    p_default : numpy.ndarray, shape (n_p,)
+        Parameter values used when ``p`` is None.
+    mirror : Mirror or None
+    """
+
+    def __init__(
+        self,
+        name: str,
+        x: VariableSet,
+        u: VariableSet,
+        p: VariableSet,
+        xdot: ca.SX,
+        p_default: np.ndarray,
+        outputs: Mapping[str, tuple[ca.SX, str]] | None = None,
+        mirror: Mirror | None = None,
+        metadata: Mapping[str, object] | None = None,
+    ) -> None:
+        self.name = name
+        self.x, self.u, self.p = x, u, p
+        if xdot.shape != (len(x), 1):
+            raise ModelError(f"{name}: xdot has shape {xdot.shape}, expected ({len(x)}, 1)")
+        self.p_default = np.asarray(p_default, dtype=float).reshape(-1)
+        if self.p_default.size != len(p):
+            raise ModelError(f"{name}: p_default has {self.p_default.size} entries, expected {len(p)}")
+        args = [x.sym, u.sym, p.sym]
+        self.f = ca.Function(f"{name}_f", args, [xdot], ["x", "u", "p"], ["xdot"])
+        self._xdot = xdot
+        outputs = dict(outputs or {})
+        self.output_units = {k: unit for k, (_, unit) in outputs.items()}
+        self._output_exprs = {k: expr for k, (expr, _) in outputs.items()}
+        if outputs:
+            self.output_function = ca.Function(
+                f"{name}_h", args, list(self._output_exprs.values()), ["x", "u", "p"], list(outputs)
+            )
+        else:
+            self.output_function = None
+        if mirror is not None and (len(mirror.state_sign) != len(x) or len(mirror.control_sign) != len(u)):
+            raise ModelError(
+                f"{name}: mirror has {len(mirror.state_sign)} state / {len(mirror.control_sign)} control signs, "
+                f"expected {len(x)} / {len(u)}"
+            )
+        self.mirror = mirror
+        self.metadata = dict(metadata or {})
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_casadi(
+        cls,
+        name: str,
+        x: ca.SX,
+        u: ca.SX,
+        xdot: ca.SX,
+        p: ca.SX | None = None,
+        *,
+        state_names: Sequence[str],
+        control_names: Sequence[str],
+        parameter_names: Sequence[str] | None = None,
+        p_default: Sequence[float] | None = None,
+        state_units: Sequence[str] | None = None,
+        control_units: Sequence[str] | None = None,
+        parameter_units: Sequence[str] | None = None,
+        state_bounds: tuple[Sequence[float], Sequence[float]] | None = None,
+        control_bounds: tuple[Sequence[float], Sequence[float]] | None = None,
+        outputs: Mapping[str, tuple[ca.SX, str]] | None = None,
+        mirror: Mirror | None = None,
+        metadata: Mapping[str, object] | None = None,
+    ) -> "Model":
+        """Build a `Model` from CasADi SX symbols.
+
+        Parameters
+        ----------
+        name : str
+            Model name (used in CasADi function names; no spaces).
+        x, u : casadi.SX, shape (n_x, 1), (n_u, 1)
+            Purely symbolic state and control vectors.
+        xdot : casadi.SX, shape (n_x, 1)
+            Right-hand side in terms of ``x``, ``u``, ``p``.
+        p : casadi.SX, shape (n_p, 1), optional
+            Parameter vector; None for a model without parameters.
+        state_names, control_names : sequence of str
+            Names in vector order.
+        parameter_names : sequence of str, optional
+            Required when ``p`` is given.
+        p_default : sequence of float, shape (n_p,), optional
+            Values used when a call passes ``p=None``. Required when ``p`` is given.
+        state_units, control_units, parameter_units : sequence of str, optional
+            SI units; ``"1"`` when omitted.
+        state_bounds, control_bounds : (lower, upper), optional
+            Bounds in vector order.
+        outputs : mapping name -> (expression, unit), optional
+            Named outputs, expressions in ``x``, ``u``, ``p``.
+        mirror : Mirror, optional
+            Left/right symmetry of the model.
+        metadata : mapping, optional
+            Free-form information (parameter dataclass, options).
+
+        Returns
+        -------
+        Model
+
+        Examples
+        --------
+        >>> import casadi as ca
+        >>> x = ca.SX.sym("x", 2); u = ca.SX.sym("u")
+        >>> m = Model.from_casadi("oscillator", x, u, ca.vertcat(x[1], -x[0] + u),
+        ...                       state_names=["q", "qdot"], control_names=["force"])
+        >>> m.rhs([1.0, 0.0], [0.0]).tolist()
+        [0.0, -1.0]
+        """
+        for label, s in (("x", x), ("u", u), ("xdot", xdot)):
+            if not isinstance(s, ca.SX):
+                raise ModelError(f"Model.from_casadi: '{label}' must be casadi.SX, got {type(s).__name__}")
+        if not x.is_valid_input() or not u.is_valid_input():
+            raise ModelError("Model.from_casadi: x and u must be purely symbolic (casadi.SX.sym)")
+        if p is None:
+            p = ca.SX(0, 1)
+            parameter_names, p_default = [], []
+        else:
+            if not isinstance(p, ca.SX) or not p.is_valid_input():
+                raise ModelError("Model.from_casadi: p must be a purely symbolic casadi.SX")
+            if parameter_names is None or p_default is None:
+                raise ModelError("Model.from_casadi: parameter_names and p_default are required with p")
+        nx, nu, npar = x.numel(), u.numel(), p.numel()
+        sl, su = state_bounds if state_bounds is not None else (None, None)
+        cl, cu = control_bounds if control_bounds is not None else (None, None)
+        xs = VariableSet("state", x, state_names, state_units, _as_list(sl, nx, "state lower", -math.inf),
+                         _as_list(su, nx, "state upper", math.inf))
+        us = VariableSet("control", u, control_names, control_units, _as_list(cl, nu, "control lower", -math.inf),
+                         _as_list(cu, nu, "control upper", math.inf))
+        ps = VariableSet("parameter", p, parameter_names, parameter_units)
+        free = set(ca.symvar(xdot)) - set(ca.symvar(ca.vertcat(x, u, p)))
+        if free:
+            raise ModelError(f"Model.from_casadi: xdot depends on unknown symbols {sorted(str(s) for s in free)}")
+        return cls(name, xs, us, ps, xdot, np.asarray(p_default, dtype=float), outputs, mirror, metadata)
+
+    # ------------------------------------------------------------------ names
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return self.x.names
+
+    @property
+    def control_names(self) -> tuple[str, ...]:
+        return self.u.names
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        return self.p.names
+
+    @property
+    def output_names(self) -> tuple[str, ...]:
+        return tuple(self.output_units)
+
+    @property
+    def nx(self) -> int:
+        return len(self.x)
+
+    @property
+    def nu(self) -> int:
+        return len(self.u)
+
+    @property
+    def np(self) -> int:
+        return len(self.p)
+
+    def parameters(self, **overrides: float) -> np.ndarray:
+        """Default parameter vector with some entries replaced by name, shape (n_p,)."""
+        p = self.p_default.copy()
+        for k, v in overrides.items():
+            p[self.p.index(k)] = float(v)
+        return p
+
+    def __repr__(self) -> str:
+        return f"Model({self.name!r}, x={list(self.state_names)}, u={list(self.control_names)}, n_p={self.np})"
+
+    # ------------------------------------------------------------------ numerics
+    def _batch(self, value, n: int, label: str) -> tuple[np.ndarray, bool]:
+        arr = np.asarray(value, dtype=float)
+        if arr.ndim == 1 and arr.shape[0] == n:
+            return arr[None, :], False
+        if arr.ndim == 2 and arr.shape[1] == n:
+            return arr, True
+        if arr.ndim == 0 and n == 1:
+            return arr.reshape(1, 1), False
+        raise ModelError(f"{self.name}: {label} has shape {arr.shape}, expected ({n},) or (N, {n})")
+
+    def _args(self, x, u, p):
+        xb, bx = self._batch(x, self.nx, "x")
+        ub, bu = self._batch(u, self.nu, "u")
+        pb, bp = self._batch(self.p_default if p is None else p, self.np, "p")
+        sizes = {s.shape[0] for s in (xb, ub, pb)} - {1}
+        if len(sizes) > 1:
+            raise ModelError(f"{self.name}: batch sizes of x, u, p disagree: {xb.shape[0]}, {ub.shape[0]}, {pb.shape[0]}")
+        return xb, ub, pb, (bx or bu or bp), (sizes.pop() if sizes else 1)
+
+    def rhs(self, x, u, p=None) -> np.ndarray:
+        """Evaluate ``f(x, u, p)`` numerically.
+
+        Parameters
+        ----------
+        x : array_like, shape (n_x,) or (N, n_x)
+        u : array_like, shape (n_u,) or (N, n_u)
+        p : array_like, shape (n_p,) or (N, n_p), optional
+            Defaults to `p_default`.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n_x,) or (N, n_x)
+        """
+        xb, ub, pb, batched, n = self._args(x, u, p)
+        fm = self.f if n == 1 else self.f.map(n)
+        out = np.array(fm(xb.T, ub.T, pb.T)).T
+        return out if batched else out[0]
+
+    def outputs(self, x, u, p=None) -> dict[str, np.ndarray]:
+        """Evaluate every named output; arrays of shape (...,) + output shape squeezed."""
+        if self.output_function is None:
+            return {}
+        xb, ub, pb, batched, n = self._args(x, u, p)
+        h = self.output_function if n == 1 else self.output_function.map(n)
+        res = h(x=xb.T, u=ub.T, p=pb.T)
+        out = {}
+        for k in self.output_units:
+            val = np.array(res[k]).T
+            out[k] = val[:, 0] if val.shape[1] == 1 else val
+            if not batched:
+                out[k] = out[k][0]
+        return out
+
+    def output(self, name: str, x, u, p=None):
+        """Evaluate one named output."""
+        if name not in self.output_units:
+            raise ModelError(f"{self.name}: unknown output '{name}'; known: {list(self.output_units)}")
+        return self.outputs(x, u, p)[name]
+
+    # ------------------------------------------------------------------ discretization
+    def discretize(self, dt: float, options: IntegratorOptions | None = None) -> ca.Function:
+        """One-interval map ``F(x, u, p) -> x_next`` with the control held constant.
+
+        Parameters
+        ----------
+        dt : float
+            Interval length, s (> 0).
+        options : IntegratorOptions, optional
+            RK4 (default, one substep) or CVODES/IDAS.
+
+        Returns
+        -------
+        casadi.Function
+            ``F(x, u, p) -> x_next``; works on numeric and symbolic (MX) arguments.
+        """
+        options = options or IntegratorOptions()
+        if not (dt > 0 and math.isfinite(dt)):
+            raise ConfigError(f"discretize: dt = {dt!r}; accepted: finite > 0")
+        x, u, p = self.x.sym, self.u.sym, self.p.sym
+        if options.method == "rk4":
+            h = dt / options.substeps
+            xk = x
+            for _ in range(options.substeps):
+                k1 = self.f(xk, u, p)
+                k2 = self.f(xk + h / 2 * k1, u, p)
+                k3 = self.f(xk + h / 2 * k2, u, p)
+                k4 = self.f(xk + h * k3, u, p)
+                xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            return ca.Function(f"{self.name}_rk4", [x, u, p], [xk], ["x", "u", "p"], ["x_next"])
+        up = ca.vertcat(u, p)
+        dae = {"x": x, "p": up, "ode": self._xdot}
+        opts = {"abstol": options.abstol, "reltol": options.reltol, "max_num_steps": options.max_num_steps}
+        integ = ca.integrator(f"{self.name}_{options.method}", options.method, dae, 0.0, dt, opts)
+        xs, us, ps = ca.MX.sym("x", self.nx), ca.MX.sym("u", self.nu), ca.MX.sym("p", self.np)
+        xn = integ(x0=xs, p=ca.vertcat(us, ps))["xf"]
+        return ca.Function(f"{self.name}_{options.method}_step", [xs, us, ps], [xn], ["x", "u", "p"], ["x_next"])
+
+    def integrator(self, t_grid: Sequence[float], options: IntegratorOptions | None = None) -> ca.Function:
+        """SUNDIALS integrator over a time grid with constant control.
+
+        Returns ``casadi.integrator`` ``I(x0, p=[u; p]) -> xf`` with ``xf`` of shape (n_x, len(t_grid)).
+        """
+        options = options or IntegratorOptions(method="cvodes")
+        method = "cvodes" if options.method == "rk4" else options.method
+        dae = {"x": self.x.sym, "p": ca.vertcat(self.u.sym, self.p.sym), "ode": self._xdot}
+        t_grid = [float(t) for t in t_grid]
+        opts = {"abstol": options.abstol, "reltol": options.reltol, "max_num_steps": options.max_num_steps}
+        return ca.integrator(f"{self.name}_grid", method, dae, t_grid[0], t_grid[1:], opts)
