@@ -19,16 +19,18 @@ from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from enum import Enum
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import xarray as xr
 
 from singletrack.errors import ConfigError
 
-__all__ = ["atomic_path", "save_dataset", "load_dataset", "save_json", "load_json", "netcdf_safe", "to_jsonable"]
+__all__ = ["atomic_path", "h5netcdf_available", "save_dataset", "load_dataset", "save_json", "load_json", "netcdf_safe", "to_jsonable"]
 
 _TMP_SUFFIX = ".tmp"
+# Marks int64 variables narrowed to int32 for NetCDF-3 so that load_dataset restores the dtype.
+_NC3_DTYPE_ATTR = "_singletrack_original_dtype"
 
 
 @contextmanager
@@ -154,14 +156,42 @@ def netcdf_safe(ds: xr.Dataset) -> xr.Dataset:
 
 
 # --------------------------------------------------------------------------- datasets
-def save_dataset(ds: xr.Dataset, path: str | os.PathLike) -> Path:
-    """Write ``ds`` to NetCDF-4 (h5netcdf engine) atomically.
+def h5netcdf_available() -> bool:
+    """True when h5netcdf can write, i.e. its h5py backend is importable."""
+    try:
+        import h5netcdf  # noqa: F401
+        import h5py  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _resolve_engine(engine: str) -> str:
+    if engine not in ("auto", "h5netcdf", "scipy"):
+        raise ConfigError(f"engine = {engine!r}; accepted: 'auto', 'h5netcdf', 'scipy'")
+    if engine == "auto":
+        return "h5netcdf" if h5netcdf_available() else "scipy"
+    if engine == "h5netcdf" and not h5netcdf_available():
+        raise ConfigError("engine = 'h5netcdf' needs h5py, which is not installed; use engine='scipy' or install h5py")
+    return engine
+
+
+def save_dataset(
+    ds: xr.Dataset, path: str | os.PathLike, *, engine: Literal["auto", "h5netcdf", "scipy"] = "auto"
+) -> Path:
+    """Write ``ds`` to NetCDF atomically.
 
     Parameters
     ----------
     ds : xarray.Dataset
     path : str or PathLike
         Destination, conventionally ``*.nc``. Parent directories are created.
+    engine : {"auto", "h5netcdf", "scipy"}
+        ``"h5netcdf"`` writes NetCDF-4/HDF5 and needs h5py; ``"scipy"``
+        writes NetCDF-3 (64-bit offset), which has no 64-bit integers:
+        int64 variables are stored as int32 when their values fit, else
+        `ConfigError`. ``"auto"`` takes h5netcdf when h5py is importable,
+        else scipy. `load_dataset` reads either.
 
     Returns
     -------
@@ -170,24 +200,63 @@ def save_dataset(ds: xr.Dataset, path: str | os.PathLike) -> Path:
     """
     if not isinstance(ds, xr.Dataset):
         raise ConfigError(f"save_dataset: ds of type {type(ds).__name__}; accepted: xarray.Dataset")
+    engine = _resolve_engine(engine)
     dest = Path(path)
     safe = netcdf_safe(ds)
+    if engine == "scipy":
+        safe = _netcdf3_safe(safe)
     with atomic_path(dest) as tmp:
-        safe.to_netcdf(tmp, engine="h5netcdf")
+        safe.to_netcdf(tmp, engine=engine)
     return dest
+
+
+def _netcdf3_safe(ds: xr.Dataset) -> xr.Dataset:
+    """NetCDF-3 has no int64: narrow to int32 (values checked), keeping the original dtype for decoding."""
+    out = ds.copy(deep=False)
+    for name in list(out.variables):
+        var = out[name]
+        if var.dtype == np.int64:
+            info = np.iinfo(np.int32)
+            vals = var.values
+            if vals.size and (vals.min() < info.min or vals.max() > info.max):
+                raise ConfigError(f"save_dataset(engine='scipy'): {name!r} has int64 values outside int32")
+            narrowed = var.astype(np.int32)
+            narrowed.attrs = {**var.attrs, _NC3_DTYPE_ATTR: "int64"}
+            narrowed.encoding = {}
+            out[name] = narrowed
+    for key, val in list(out.attrs.items()):
+        if isinstance(val, (int, np.integer)) and not isinstance(val, bool):
+            out.attrs[key] = np.int32(val) if abs(int(val)) < 2**31 else float(val)
+    return out
 
 
 def load_dataset(path: str | os.PathLike) -> xr.Dataset:
     """Read a dataset written by `save_dataset` fully into memory and close the file.
 
-    Attributes stay as stored (JSON strings are not decoded). Time-unit
-    decoding is off: our ``time`` coordinate is plain seconds (``units="s"``).
+    The engine follows the file's signature (HDF5 -> h5netcdf, NetCDF-3 ->
+    scipy). Attributes stay as stored (JSON strings are not decoded).
+    Time decoding is off: our ``time`` coordinate is plain seconds (``units="s"``).
     """
     src = Path(path)
     if not src.is_file():
         raise ConfigError(f"load_dataset: path = {str(path)!r} does not exist or is not a file")
-    with xr.open_dataset(src, engine="h5netcdf", decode_times=False, decode_timedelta=False) as ds:
-        return ds.load()
+    with open(src, "rb") as fh:
+        magic = fh.read(8)
+    if magic.startswith(b"\x89HDF"):
+        engine = _resolve_engine("h5netcdf")
+    elif magic.startswith(b"CDF"):
+        engine = "scipy"
+    else:
+        raise ConfigError(f"load_dataset: {str(path)!r} is neither NetCDF-4/HDF5 nor NetCDF-3")
+    with xr.open_dataset(src, engine=engine, decode_times=False, decode_timedelta=False) as ds:
+        ds = ds.load()
+    for name in list(ds.variables):
+        if ds[name].attrs.get(_NC3_DTYPE_ATTR) == "int64":
+            attrs = {k: v for k, v in ds[name].attrs.items() if k != _NC3_DTYPE_ATTR}
+            restored = ds[name].astype(np.int64)
+            restored.attrs = attrs
+            ds[name] = restored
+    return ds
 
 
 # --------------------------------------------------------------------------- JSON

@@ -1,0 +1,29 @@
+"""Symbolic CasADi models of single-track vehicles and their parameter sets.
+
+Entry points
+------------
+motorcycle(params=None, tire="piecewise")
+    The Ch.2 motorcycle (`singletrack.models.ch2_motorcycle`).
+whipple_benchmark(params=None)
+    The Meijaard et al. (2007) linearized benchmark bicycle (`singletrack.models.whipple`).
+load_params(name)
+    Parameter sets of the dissertation's tables (`singletrack.models.params`).
+Model
+    The model abstraction (`singletrack.models.core`).
+"""
+
+from singletrack.models.ch2_motorcycle import MotorcycleOptions, motorcycle, motorcycle_state
+from singletrack.models.core import IntegratorOptions, Mirror, Model
+from singletrack.models.params import load_params
+from singletrack.models.whipple import whipple_benchmark
+
+__all__ = [
+    "Model",
+    "Mirror",
+    "IntegratorOptions",
+    "MotorcycleOptions",
+    "motorcycle",
+    "motorcycle_state",
+    "whipple_benchmark",
+    "load_params",
+]

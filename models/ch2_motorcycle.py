@@ -97,7 +97,8 @@ _PIECEWISE_TIRE_PARAMS = (
 _COUPLED_TIRE_PARAMS = ("k_0x", "k_0y", "a_1", "a_2", "a_3", "lambda_sm0", "lambda_max", "alpha_x",
                         "lambda_gm0", "x_max", "alpha_y")
 
-TireKind = Literal["piecewise", "smooth", "coupled", "coupled_smooth"]
+TireKind = Literal["piecewise", "smooth", "coupled", "coupled_smooth", "none"]
+_TIRE_KINDS = ("piecewise", "smooth", "coupled", "coupled_smooth", "none")
 
 
 @dataclass(frozen=True)
@@ -106,10 +107,11 @@ class MotorcycleOptions:
 
     Attributes
     ----------
-    tire : {"piecewise", "smooth", "coupled", "coupled_smooth"}
+    tire : {"piecewise", "smooth", "coupled", "coupled_smooth", "none"}
         Exact piecewise-linear law (2.28)-(2.30) (the plant), its smooth
         variant (for gradient-based solvers), the coupled law (2.61)-(2.62),
-        or its smooth variant.
+        its smooth variant, or no tire forces at all ("none": the bare
+        constrained mechanics, used for the energy check).
     sharpness : float
         Softplus sharpness of the smooth laws, 1/(slip ratio).  The smooth law
         is within ``tires.smooth_error_bound`` of the exact one.
@@ -125,10 +127,8 @@ class MotorcycleOptions:
     load_transfer: bool = True
 
     def __post_init__(self) -> None:
-        if self.tire not in ("piecewise", "smooth", "coupled", "coupled_smooth"):
-            raise ConfigError(
-                f"MotorcycleOptions.tire = {self.tire!r}; accepted: 'piecewise', 'smooth', 'coupled', 'coupled_smooth'"
-            )
+        if self.tire not in _TIRE_KINDS:
+            raise ConfigError(f"MotorcycleOptions.tire = {self.tire!r}; accepted: {', '.join(map(repr, _TIRE_KINDS))}")
         if not (self.sharpness > 0 and math.isfinite(self.sharpness)):
             raise ConfigError(f"MotorcycleOptions.sharpness = {self.sharpness!r}; accepted: finite > 0")
         if not (self.v_eps > 0 and math.isfinite(self.v_eps)):
@@ -362,6 +362,10 @@ def _tire_forces(P, opts: MotorcycleOptions, state, control, F_fz, F_rz):
                 fy = tires.piecewise_linear_force(lam_eq, ky, x_m_gamma, P["gamma_ratio_max"], P["alpha_y"])
             return -fx, fy, lam_eq
 
+    if opts.tire == "none":
+        def law(lam_s, lam_g, camber, F_z):  # noqa: F811 - bare mechanics, no tire forces
+            return 0 * F_z, 0 * F_z, lam_g
+
     F_fx, F_fy, lam_feq = law(lambda_fs, lambda_fg, camber_f, F_fz)
     F_rx, F_ry, lam_req = law(lambda_rs, lambda_rg, phi_b, F_rz)
     slips = dict(lambda_fgamma=lambda_fg, lambda_rgamma=lambda_rg, lambda_feq=lam_feq, lambda_req=lam_req,
@@ -382,7 +386,7 @@ def motorcycle(
     ----------
     params : MotorcycleParams, optional
         Table 2.1 values (`singletrack.models.params.load_params("motorcycle")` by default).
-    tire : {"piecewise", "smooth", "coupled", "coupled_smooth"}
+    tire : {"piecewise", "smooth", "coupled", "coupled_smooth", "none"}
         Tire law; shorthand for ``options.tire``.
     tire_params : CoupledTireParams, optional
         §2.6.1 constants for the coupled laws (loaded by default).
