@@ -76,8 +76,9 @@ class Measurement(Mapping):
         output ``h(x, u, p)`` is sampled as ``h(x_k, u_prev)``: the sensor
         reads just before the new control takes effect.
     u_prev : numpy.ndarray, shape (n_u,)
-        Control applied to the plant over the previous plant step (after
-        actuator limits); at the first control instant, the simulator's ``u_init``.
+        Control applied over the previous plant step, after actuator limits
+        and without any (unknown to the controller) control disturbance; at
+        the first control instant, the simulator's ``u_init``.
     state_names : tuple of str
         Names of the entries of ``x``.
 
@@ -107,7 +108,8 @@ class Measurement(Mapping):
         self.outputs = dict(outputs)
         self.u_prev = u_prev
         self.state_names = tuple(state_names)
-        self._state_index = dict(state_index) if state_index is not None else {
+        # The simulator passes one read-only index for the whole run (no per-step copy).
+        self._state_index = state_index if state_index is not None else {
             n: i for i, n in enumerate(self.state_names)
         }
 

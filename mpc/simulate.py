@@ -13,9 +13,11 @@ Dimensions
 
 * ``time`` (K+1 samples, s): the plant grid ``t0 + k*dt``, k = 0..K. K = n_steps
   unless the run stopped early.
-* ``control_time`` (one sample per controller call, s): ``t0 + j*m*dt``. Its
-  values are bit-identical to the matching ``time`` values, so
-  ``ds.phi_b.sel(time=ds.control_time)`` picks the true state at control instants.
+* ``control_time`` (one sample per controller call, s): ``t0 + j*m*dt`` for
+  every ``j*m < K``; the controller is not called at the final sample, whose
+  control would act after the run. Its values are bit-identical to the
+  matching ``time`` values, so ``ds.phi_b.sel(time=ds.control_time)`` picks
+  the true state at control instants.
 
 Data variables on ``time`` (attribute ``units``; ``kind`` says which group)
 
@@ -39,8 +41,10 @@ Data variables on ``control_time``
 * ``cmd_<control>``: the controller's command before limits (``kind="command"``);
 * ``clipped_<control>`` (bool) when ``actuator_limits`` is given (``kind="clip"``);
 * ``info_<key>`` for every numeric, bool or string scalar that the controller
-  put in its info dict (``kind="info"``). A key missing at some call is NaN
-  (numbers), False->NaN as float (bools) or ``""`` (strings) there;
+  put in its info dict (``kind="info"``): int64, bool, float64 or str. A key
+  missing (or None) at some call is NaN there, the variable then being float64
+  (ints and bools as 0/1), or ``""`` for strings. Non-scalar values (arrays,
+  dicts) are not stored; their keys are listed in ``attrs["info_skipped"]``;
 * ``controller_wall_time`` (s): wall time of each ``controller.step`` call.
 
 Global attributes (all NetCDF-safe: str, int, float)
@@ -52,7 +56,8 @@ name in SI/rad), ``parameters`` (JSON name->value), ``integrator`` (JSON),
 (a `Termination` value), ``termination_time`` (s), ``termination_detail``
 (offending variable names or the ``stop_when`` reason), ``nonfinite_outputs``
 (JSON list), ``info_skipped`` (JSON list of info keys that were not scalars),
-``wall_time`` (s) and ``steps_per_second``.
+``loop_wall_time`` (s, set-up and time loop), ``steps_per_second`` (plant
+steps over ``loop_wall_time``) and ``wall_time`` (s, the whole call).
 """
 
 from __future__ import annotations
@@ -64,6 +69,7 @@ import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
 from enum import Enum
+from types import MappingProxyType
 from typing import Any
 
 import casadi as ca
@@ -571,6 +577,10 @@ def simulate(
         u_prev = np.array(u_init, dtype=float).reshape(-1) if np.ndim(u_init) <= 1 else np.array(u_init, dtype=float)
         if u_prev.shape != (nu,):
             raise ModelError(f"u_init has shape {np.shape(u_init)}, expected ({nu},) for controls {list(u_names)}")
+    if not _finite(u_prev):
+        raise ConfigError(f"u_init = {u_prev.tolist()} contains NaN/inf; accepted: finite ({nu},) array")
+    u_prev.setflags(write=False)
+    u_prev_plant = u_prev  # what the plant got (with a control disturbance); outputs are measured with it
     limits = _limits(plant, actuator_limits)
 
     out_scalar = _scalar_output_names(plant)
@@ -618,7 +628,7 @@ def simulate(
     MEAS = np.full((n_ctrl_max, n_noisy), np.nan)
     CWALL = np.full(n_ctrl_max, np.nan)
     infos: list[dict] = []
-    state_index = {n: i for i, n in enumerate(x_names)}
+    state_index = MappingProxyType({n: i for i, n in enumerate(x_names)})
 
     termination = Termination.COMPLETED
     term_time = float(times[-1])
@@ -665,7 +675,7 @@ def simulate(
                     ym: dict[str, float] = {}
                     if h_eval is not None:
                         hx_in[:] = xk
-                        hu_in[:] = u_prev
+                        hu_in[:] = u_prev_plant
                         yv = h_eval().copy()
                         if noisy_y:
                             yv[iy_noisy] += draws[j, len(noisy_x):]
@@ -751,7 +761,8 @@ def simulate(
                     )
                     break
                 X[k + 1] = xn
-                u_prev = u_plant.copy() if with_du else u_hold
+                u_prev = u_hold
+                u_prev_plant = u_plant
                 k += 1
                 last = k
                 if stop_when is not None:
@@ -788,15 +799,18 @@ def simulate(
     h = plant.output_function
     if h is not None:
         U_eff = U + DU[: K + 1] if with_du else U
-        U_eval = np.where(np.isfinite(U_eff), U_eff, 0.0) if K == 0 and not np.all(np.isfinite(U_eff)) else U_eff
+        # A run that never applied a control from a finite state has no defined outputs (already reported).
+        undefined = K == 0 and not (_finite(X[0]) and _finite(U_eff[0]))
+        U_eval = np.nan_to_num(U_eff, nan=0.0, posinf=0.0, neginf=0.0) if undefined else U_eff
+        X_eval = np.nan_to_num(X, nan=0.0, posinf=0.0, neginf=0.0) if undefined else X
         hm = h.map(K + 1)
-        res = hm(x=X.T, u=U_eval.T, p=np.tile(pv[:, None], (1, K + 1)))
+        res = hm(x=X_eval.T, u=U_eval.T, p=np.tile(pv[:, None], (1, K + 1)))
         for name in plant.output_names:
             r, c = h.size_out(name)
-            val = np.array(res[name], dtype=float).reshape(r, K + 1, c, order="F").transpose(1, 0, 2)
+            val = np.array(res[name], dtype=float).reshape(r, K + 1, c).transpose(1, 0, 2)  # (r, c*N) blocks -> (N, r, c)
             attrs = {"units": plant.output_units[name], "kind": "output", "long_name": name}
-            if K == 0 and not np.all(np.isfinite(U_eff)):
-                val = np.full_like(val, np.nan)  # no control was ever applied: outputs undefined
+            if undefined:
+                val = np.full_like(val, np.nan)
             elif not np.all(np.isfinite(val)):
                 nonfinite_outputs.append(name)
             if r == 1 and c == 1:
@@ -849,8 +863,8 @@ def simulate(
         "termination_detail": term_detail,
         "nonfinite_outputs": json.dumps(nonfinite_outputs),
         "info_skipped": json.dumps(info_skipped),
-        "wall_time": float(sim_wall),
-        "steps_per_second": float(K / sim_wall) if sim_wall > 0 else float("nan"),
+        "loop_wall_time": float(sim_wall),
+        "steps_per_second": float(K / sim_wall) if sim_wall > 0 else 0.0,
     }
     ds = xr.Dataset(
         data_vars=data,
@@ -860,6 +874,7 @@ def simulate(
         },
         attrs=attrs,
     )
+    ds.attrs["wall_time"] = float(_time.perf_counter() - wall0)
     if nonfinite_outputs:
         _warn(f"outputs {nonfinite_outputs} are non-finite somewhere on the trajectory")
     return ds

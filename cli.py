@@ -1,0 +1,224 @@
+"""Command-line interface: ``singletrack COMMAND ...`` (also ``python -m singletrack``).
+
+Commands
+--------
+simulate   steer-step entry into a steady turn of the Ch.2 motorcycle (the demo)
+params     print a parameter set with units and sources
+whipple    eigenvalues and critical speeds of the Meijaard 2007 benchmark bicycle
+
+Every command that produces results takes ``--out DIR`` (default ``results/<command>``)
+and writes its data as NetCDF, its figures as PNG and a ``summary.json``.
+Bad arguments print one line and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from singletrack.errors import SingletrackError
+
+__all__ = ["main", "build_parser"]
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a bad argument in one line, exit status 2, no usage dump."""
+
+    def error(self, message: str):  # noqa: D401 - argparse API
+        self.exit(2, f"singletrack: error: {message} (see --help)\n")
+
+
+def _positive(kind: str):
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{kind} must be a number, got {text!r}") from None
+        if not (value > 0 and math.isfinite(value)):
+            raise argparse.ArgumentTypeError(f"{kind} must be finite and > 0, got {text!r}")
+        return value
+
+    return parse
+
+
+def _finite(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``singletrack`` command."""
+    parser = _Parser(prog="singletrack", description=__doc__.split("\n\n")[0],
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    sim = sub.add_parser("simulate", help="steer-step entry into a steady turn (Ch.2 motorcycle)",
+                         description="Run from straight running into a steady turn: the steering variable "
+                                     "sigma = l/R ramps to --steer-step; the feed-forward is the family of "
+                                     "steady turns, stabilized in roll unless --no-stabilize.")
+    sim.add_argument("--model", choices=["motorcycle"], default="motorcycle", help="plant model (default: %(default)s)")
+    sim.add_argument("--tire", choices=["piecewise", "smooth", "coupled", "coupled_smooth"], default="piecewise",
+                     help="tire law of the plant (default: %(default)s)")
+    sim.add_argument("--steer-step", type=_finite, default=0.05, metavar="SIGMA",
+                     help="final sigma = l/R, |SIGMA| < 0.6 (default: %(default)s, R = 27 m)")
+    sim.add_argument("--speed", type=_positive("--speed"), default=12.0, metavar="M_PER_S",
+                     help="running speed v_rx, m/s (default: %(default)s)")
+    sim.add_argument("--t-final", type=_positive("--t-final"), default=18.0, metavar="S",
+                     help="simulated time, s (default: %(default)s)")
+    sim.add_argument("--t-step", type=_finite, default=1.0, metavar="S", help="start of the steer ramp, s")
+    sim.add_argument("--ramp", type=_positive("--ramp"), default=1.0, metavar="S", help="steer ramp duration, s")
+    sim.add_argument("--dt", type=_positive("--dt"), default=0.005, metavar="S", help="plant step, s")
+    sim.add_argument("--control-period", type=_positive("--control-period"), default=0.02, metavar="S",
+                     help="sample-and-hold period, s (default: %(default)s = 50 Hz)")
+    sim.add_argument("--no-stabilize", action="store_true",
+                     help="pure open-loop feed-forward (the motorcycle capsizes: roll is unstable)")
+    sim.add_argument("--noise", action="store_true", help="add the measurement noise of section 2.6.3")
+    sim.add_argument("--seed", type=int, default=0, help="noise seed (default: %(default)s)")
+    sim.add_argument("--out", type=Path, default=None, metavar="DIR", help="output folder (default: results/simulate)")
+
+    par = sub.add_parser("params", help="print a parameter set with units and sources")
+    par.add_argument("name", help="motorcycle, coupled_tire, bikebot, psecr, beam_spring, rider_sensing, rider_bicycle")
+
+    whip = sub.add_parser("whipple", help="Meijaard 2007 benchmark bicycle: eigenvalues and critical speeds")
+    whip.add_argument("--v-max", type=_positive("--v-max"), default=10.0, metavar="M_PER_S",
+                      help="largest speed of the eigenvalue sweep, m/s")
+    whip.add_argument("--out", type=Path, default=None, metavar="DIR", help="output folder (default: results/whipple)")
+    return parser
+
+
+def _simulate(args) -> int:
+    from singletrack.analysis.io import save_dataset, save_json
+    from singletrack.analysis.plots import plot_timeseries, plot_xy
+    from singletrack.models import motorcycle
+    from singletrack.models.core import IntegratorOptions
+    from singletrack.mpc.simulate import MeasurementNoise, simulate
+    from singletrack.mpc.steer_step import SteerStepController, SteerStepOptions
+
+    out = args.out or Path("results") / "simulate"
+    ratio = args.control_period / args.dt
+    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        raise SingletrackError(f"--control-period {args.control_period} must be a multiple of --dt {args.dt}")
+    t_start = time.perf_counter()
+    plant = motorcycle(tire=args.tire)
+    options = SteerStepOptions(v_rx=args.speed, sigma_step=args.steer_step, t_step=args.t_step,
+                               ramp_time=args.ramp, stabilize=not args.no_stabilize)
+    controller = SteerStepController(plant, options)
+    x0 = controller.turns[0].state
+    noise = MeasurementNoise.dissertation(plant) if args.noise else None
+    fall = math.radians(60.0)
+    ds = simulate(plant, controller, x0, args.t_final, args.dt, control_period=args.control_period, noise=noise,
+                  seed=args.seed, integrator=IntegratorOptions(method="rk4", substeps=2), progress=sys.stderr.isatty(),
+                  stop_when=lambda t, x: "fall: |phi_b| > 60 deg" if abs(x[plant.x.index("phi_b")]) > fall else None)
+    wall = time.perf_counter() - t_start
+    final = controller.turns[-1]
+    phi_end = float(ds["phi_b"].values[-1])
+    radius = plant.p_default[plant.p.index("l")] / args.steer_step if args.steer_step else math.inf
+    summary = {
+        "command": "simulate",
+        "model": plant.name,
+        "speed_m_s": args.speed,
+        "steer_step_sigma": args.steer_step,
+        "turn_radius_m": radius,
+        "stabilized": not args.no_stabilize,
+        "noise": bool(args.noise),
+        "t_final_s": float(ds["time"].values[-1]),
+        "termination": str(ds.attrs.get("termination", "")),
+        "steady_turn_roll_deg": math.degrees(final.phi_b),
+        "steady_turn_side_slip_m_s": final.v_ry,
+        "final_roll_deg": math.degrees(phi_end),
+        "final_steer_angle_deg": math.degrees(float(ds["phi_s"].values[-1])),
+        "max_abs_roll_deg": math.degrees(float(np.abs(ds["phi_b"].values).max())),
+        "max_abs_rear_slip_angle_deg": math.degrees(float(np.abs(ds["gamma_r"].values).max())),
+        "max_abs_front_slip_angle_deg": math.degrees(float(np.abs(ds["gamma_f"].values).max())),
+        "min_front_load_N": float(ds["F_fz"].values.min()),
+        "wall_time_s": wall,
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    save_dataset(ds, out / "simulation.nc")
+    title = (f"Steer step sigma={args.steer_step:g} at {args.speed:g} m/s "
+             f"({'stabilized' if options.stabilize else 'open loop'}, {args.tire} tires)")
+    plot_xy(ds, out / "trajectory.png", title=title)
+    plot_timeseries(ds, ["phi_b", "phi_s", "sigma", "v_rx", "v_ry"], out / "states.png", title=title)
+    plot_timeseries(ds, ["gamma_f", "gamma_r", "lambda_rs", "F_fz", "F_rz"], out / "tires.png", title=title)
+    save_json(summary, out / "summary.json")
+    print(f"{title}: {summary['termination']} at t = {summary['t_final_s']:.2f} s; "
+          f"roll {summary['final_roll_deg']:.2f} deg (steady turn {summary['steady_turn_roll_deg']:.2f} deg); "
+          f"wrote {out}/ (simulation.nc, trajectory.png, states.png, tires.png, summary.json) in {wall:.1f} s")
+    return 0
+
+
+def _params(args) -> int:
+    from singletrack.models.params import load_params
+
+    p = load_params(args.name)
+    print(f"{p.table()}  ({type(p).__name__})")
+    for key in p.keys():
+        value = getattr(p, key)
+        print(f"  {key:16s} {value:<14.6g} {p.unit(key):8s} {p.source(key)}")
+    return 0
+
+
+def _whipple(args) -> int:
+    from singletrack.analysis.io import save_json
+    from singletrack.models import whipple_benchmark
+
+    out = args.out or Path("results") / "whipple"
+    bike = whipple_benchmark()
+    crit = bike.critical_speeds()
+    speeds = np.linspace(0.0, args.v_max, 201)
+    eig = bike.eigenvalues(speeds)
+    out.mkdir(parents=True, exist_ok=True)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from singletrack.analysis.plots import save_figure
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for k in range(eig.shape[1]):
+        ax.plot(speeds, eig[:, k].real, "k.", ms=2)
+        ax.plot(speeds, np.abs(eig[:, k].imag), ".", color="tab:blue", ms=2)
+    for v, name in ((crit.weave, "weave"), (crit.capsize, "capsize")):
+        ax.axvline(v, color="tab:red", lw=0.8)
+        ax.text(v, ax.get_ylim()[1] * 0.9, f" {name} {v:.4f} m/s", color="tab:red", fontsize=8)
+    ax.set(xlabel="speed v (m/s)", ylabel="eigenvalue (1/s)", ylim=(-10, 10),
+           title="Meijaard et al. 2007 benchmark: Re (black), |Im| (blue)")
+    save_figure(fig, out / "eigenvalues.png")
+    summary = {"weave_speed_m_s": crit.weave, "capsize_speed_m_s": crit.capsize,
+               "eigenvalues": {f"{v:g}": [[z.real, z.imag] for z in bike.eigenvalues(v)] for v in (0, 1, 5, 10)}}
+    save_json(summary, out / "summary.json")
+    print(f"weave speed {crit.weave:.12f} m/s, capsize speed {crit.capsize:.12f} m/s; wrote {out}/")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``singletrack`` command; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    handlers = {"simulate": _simulate, "params": _params, "whipple": _whipple}
+    try:
+        return handlers[args.command](args)
+    except SingletrackError as exc:
+        print(f"singletrack {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:  # output piped into head & co.
+        sys.stderr.close()
+        return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

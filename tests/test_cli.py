@@ -1,0 +1,79 @@
+"""The command-line interface: outputs written, bad arguments reported in one line with status 2."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from singletrack.analysis.io import load_dataset
+from singletrack.cli import main
+
+
+def test_simulate_writes_data_figures_and_summary(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["simulate", "--steer-step", "0.05", "--t-final", "6", "--out", str(out)]) == 0
+    for name in ("simulation.nc", "trajectory.png", "states.png", "tires.png", "summary.json"):
+        assert (out / name).stat().st_size > 0, name
+    summary = json.loads((out / "summary.json").read_text())
+    ds = load_dataset(out / "simulation.nc")
+    assert ds["phi_b"].attrs["units"] == "rad"
+    # The stabilized entry settles on the steady turn computed independently by Newton's method:
+    # the LQR has a time constant < 0.5 s, so 4 s after the ramp the residual error is ~1e-6 deg.
+    assert summary["termination"] == "completed"
+    assert summary["final_roll_deg"] == pytest.approx(summary["steady_turn_roll_deg"], abs=1e-3)
+    assert "wrote" in capsys.readouterr().out
+
+
+def test_open_loop_steer_step_capsizes_and_is_reported(tmp_path):
+    out = tmp_path / "open"
+    assert main(["simulate", "--no-stabilize", "--t-final", "6", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["termination"] == "stop_when" and summary["t_final_s"] < 6
+    assert abs(summary["final_roll_deg"]) > 60
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["simulate", "--steer-step", "abc"], "--steer-step"),
+    (["simulate", "--speed", "-3"], "--speed"),
+    (["simulate", "--steer-step", "0.9"], "sigma_step"),
+    (["simulate", "--dt", "0.003", "--control-period", "0.02"], "multiple"),
+    (["simulate", "--model", "car"], "--model"),
+    (["params", "nope"], "nope"),
+    (["frobnicate"], "frobnicate"),
+])
+def test_bad_arguments_give_one_line_and_status_2(argv, fragment, capsys, tmp_path):
+    with pytest.raises(SystemExit) as exc_info:
+        code = main(argv + (["--out", str(tmp_path)] if argv[0] == "simulate" else []))
+        raise SystemExit(code)
+    assert exc_info.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert fragment in err and len(err.splitlines()) == 1 and "Traceback" not in err
+
+
+def test_module_entry_point_reports_without_traceback():
+    proc = subprocess.run([sys.executable, "-m", "singletrack", "simulate", "--t-final", "0"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr and "--t-final" in proc.stderr
+
+
+def test_every_command_has_help(capsys):
+    for argv in (["--help"], ["simulate", "--help"], ["params", "--help"], ["whipple", "--help"]):
+        with pytest.raises(SystemExit) as exc_info:
+            main(argv)
+        assert exc_info.value.code == 0
+        assert "usage" in capsys.readouterr().out
+
+
+def test_params_and_whipple_commands(tmp_path, capsys):
+    assert main(["params", "motorcycle"]) == 0
+    assert "Table 2.1" in capsys.readouterr().out
+    assert main(["whipple", "--out", str(tmp_path)]) == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    # Meijaard et al. 2007, Table 2 / section 6: v_w = 4.29238253634111, v_c = 6.02426201538837 m/s.
+    assert summary["weave_speed_m_s"] == pytest.approx(4.29238253634111, abs=1e-10)
+    assert summary["capsize_speed_m_s"] == pytest.approx(6.02426201538837, abs=1e-10)
+    assert (tmp_path / "eigenvalues.png").stat().st_size > 0
