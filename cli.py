@@ -147,7 +147,7 @@ def _simulate(args) -> int:
     save_dataset(ds, out / "simulation.nc")
     title = (f"Steer step sigma={args.steer_step:g} at {args.speed:g} m/s "
              f"({'stabilized' if options.stabilize else 'open loop'}, {args.tire} tires)")
-    plot_xy(ds, out / "trajectory.png", title=title)
+    plot_xy(ds, out / "trajectory.png", title=title, y_down=True)
     plot_timeseries(ds, ["phi_b", "phi_s", "sigma", "v_rx", "v_ry"], out / "states.png", title=title)
     plot_timeseries(ds, ["gamma_f", "gamma_r", "lambda_rs", "F_fz", "F_rz"], out / "tires.png", title=title)
     save_json(summary, out / "summary.json")

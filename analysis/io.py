@@ -256,6 +256,11 @@ def load_dataset(path: str | os.PathLike) -> xr.Dataset:
             restored = ds[name].astype(np.int64)
             restored.attrs = attrs
             ds[name] = restored
+        elif ds[name].dtype == object and all(isinstance(v, str) for v in ds[name].values.ravel()):
+            # NetCDF-4 variable-length strings come back as object arrays; restore numpy unicode.
+            restored = ds[name].astype(str)
+            restored.attrs = dict(ds[name].attrs)
+            ds[name] = restored
     return ds
 
 

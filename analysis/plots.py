@@ -159,6 +159,7 @@ def plot_xy(
     x: str | None = None,
     y: str | None = None,
     title: str | None = None,
+    y_down: bool = False,
 ) -> Path:
     """Plot the ground-plane trajectory (equal axes) and optionally a reference.
 
@@ -175,6 +176,9 @@ def plot_xy(
         Names of the position variables (m). By default the first present
         pair of ``X/Y``, ``x/y``, ``x_r/y_r``, ``x_b/y_b``, ``X_r/Y_r``, ``p_x/p_y``.
     title : str, optional
+    y_down : bool
+        Draw the y axis pointing down the page: with SAE axes (z down) this is
+        the view from above, so a right turn (positive yaw) looks like one.
 
     Returns
     -------
@@ -208,6 +212,9 @@ def plot_xy(
     ax.set_xlabel(f"{x} [{ds[x].attrs.get('units', 'm')}]")
     ax.set_ylabel(f"{y} [{ds[y].attrs.get('units', 'm')}]")
     ax.set_aspect("equal", adjustable="datalim")
+    if y_down:
+        ax.invert_yaxis()
+        ax.set_ylabel(ax.get_ylabel() + "  (SAE: view from above)")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize="small")
     if title:

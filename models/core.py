@@ -440,7 +440,14 @@ class Model:
         return out if batched else out[0]
 
     def outputs(self, x, u, p=None) -> dict[str, np.ndarray]:
-        """Evaluate every named output; arrays of shape (...,) + output shape squeezed."""
+        """Evaluate every named output.
+
+        Returns
+        -------
+        dict of str -> numpy.ndarray
+            Per output: shape (N,) for scalars, (N, r) for columns, (N, r, c)
+            for matrices when the inputs are batched; the leading N dropped otherwise.
+        """
         if self.output_function is None:
             return {}
         xb, ub, pb, batched, n = self._args(x, u, p)
@@ -448,10 +455,11 @@ class Model:
         res = h(x=xb.T, u=ub.T, p=pb.T)
         out = {}
         for k in self.output_units:
-            val = np.array(res[k]).T
-            out[k] = val[:, 0] if val.shape[1] == 1 else val
-            if not batched:
-                out[k] = out[k][0]
+            rows, cols = self.output_function.size_out(k)
+            # map() concatenates the per-sample (rows, cols) results horizontally.
+            val = np.array(res[k]).reshape(rows, n, cols).transpose(1, 0, 2)
+            val = val[:, 0, 0] if rows == cols == 1 else (val[:, :, 0] if cols == 1 else val)
+            out[k] = val if batched else val[0]
         return out
 
     def output(self, name: str, x, u, p=None):

@@ -415,7 +415,7 @@ def _info_arrays(infos: list[dict]) -> tuple[dict[str, np.ndarray], list[str]]:
         present = [v for v in vals if v is not None]
         full = len(present) == n
         if all(isinstance(v, str) for v in present):
-            out[str(k)] = np.array(["" if v is None else v for v in vals], dtype=object)
+            out[str(k)] = np.array(["" if v is None else v for v in vals], dtype=str)
         elif all(isinstance(v, bool) for v in present) and full:
             out[str(k)] = np.array(vals, dtype=bool)
         elif all(isinstance(v, int) and not isinstance(v, bool) for v in present) and full:
