@@ -10,7 +10,7 @@ the dissertation's controllers (those are EIC and velocity-field, in later
 modules).
 
 Reference: ``sigma_ref(t)`` ramps from 0 to ``sigma_step`` over ``ramp_time``
-starting at ``t_step``; at every ``sigma_ref`` the feed-forward is the steady
+starting at ``t_step`` (smoothstep ``3s^2 - 2s^3``, so the steering rate is continuous); at every ``sigma_ref`` the feed-forward is the steady
 turn (`singletrack.models.ch2_motorcycle.steady_turn`) at speed ``v_rx``.
 """
 
@@ -46,7 +46,7 @@ class SteerStepOptions:
     t_step : float
         Start of the steering ramp, s.
     ramp_time : float
-        Duration of the ramp, s (> 0: a C^0 reference; the LQR tolerates the kinks).
+        Duration of the smoothstep ramp, s (> 0).
     stabilize : bool
         Add the roll stabilizer (True) or apply the feed-forward alone (False).
     omega_sigma_max, lambda_max : float
@@ -120,11 +120,12 @@ class SteerStepController:
         return np.linalg.solve(R, B.T @ P)
 
     def sigma_reference(self, t: float) -> tuple[float, float]:
-        """``(sigma_ref, d sigma_ref / dt)`` at time ``t`` (s)."""
+        """``(sigma_ref, d sigma_ref / dt)`` at time ``t`` (s): a C^1 smoothstep ramp."""
         o = self.options
-        s = np.clip((t - self._t0 - o.t_step) / o.ramp_time, 0.0, 1.0)
-        rate = o.sigma_step / o.ramp_time if 0.0 < s < 1.0 else 0.0
-        return float(s * o.sigma_step), float(rate)
+        s = float(np.clip((t - self._t0 - o.t_step) / o.ramp_time, 0.0, 1.0))
+        shape = s * s * (3.0 - 2.0 * s)
+        rate = 6.0 * s * (1.0 - s) / o.ramp_time
+        return float(shape * o.sigma_step), float(rate * o.sigma_step)
 
     def reset(self, t0: float, x0: np.ndarray) -> None:
         self._t0 = float(t0)
