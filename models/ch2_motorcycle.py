@@ -117,7 +117,9 @@ class MotorcycleOptions:
         constrained mechanics, used for the energy check).
     sharpness : float
         Softplus sharpness of the smooth laws, 1/(slip ratio).  The smooth law
-        is within ``tires.smooth_error_bound`` of the exact one.
+        is within ``tires.smooth_error_bound`` of the exact one: 31.6 N at the
+        default for Table 2.1's longitudinal law at nominal load (0.8% of its
+        4150 N peak); keep ``sharpness * x_m >~ 100``.
     v_eps : float
         Low-speed regularization of slip denominators, m/s (> 0).
     load_transfer : bool
@@ -125,7 +127,7 @@ class MotorcycleOptions:
     """
 
     tire: TireKind = "piecewise"
-    sharpness: float = 200.0
+    sharpness: float = 1000.0
     v_eps: float = 0.5
     load_transfer: bool = True
 
@@ -332,42 +334,36 @@ def _tire_forces(P, opts: MotorcycleOptions, state, control, F_fz, F_rz):
     camber_f = phi_b + phi_s * s_xi  # (2.7)
 
     if opts.coupled:
-        # Coupled law (2.61)-(2.62); stiffnesses are per nominal load and scale with F_z.
+        # Coupled law (2.61)-(2.62): stiffnesses and peaks depend on the other slip.
         cp = SimpleNamespace(**{n: P[n] for n in _COUPLED_TIRE_PARAMS})
         camber_ratio = P["k_phi"] / P["k_gamma"]
 
-        def law(lam_s, lam_g, camber, F_z):
+        def law_parameters(lam_s, lam_g, camber):
             k_x, lam_sm, k_y, lam_gm = tires.coupled_parameters(
                 lam_s, lam_g, cp, sharpness=opts.sharpness if opts.smooth else None)
             lam_eq = tires.camber_equivalent_slip(lam_g, camber, camber_ratio, 1.0)
-            scale = F_z / P["F_z_nominal"]
-            if opts.smooth:
-                fx = tires.smooth_piecewise_linear_force(lam_s, k_x, lam_sm, cp.lambda_max, cp.alpha_x, opts.sharpness)
-                fy = tires.smooth_piecewise_linear_force(lam_eq, k_y, lam_gm, cp.x_max, cp.alpha_y, opts.sharpness)
-            else:
-                fx = tires.piecewise_linear_force(lam_s, k_x, lam_sm, cp.lambda_max, cp.alpha_x)
-                fy = tires.piecewise_linear_force(lam_eq, k_y, lam_gm, cp.x_max, cp.alpha_y)
-            return -scale * fx, scale * fy, lam_eq
+            return (k_x, lam_sm, cp.lambda_max, cp.alpha_x), (k_y, lam_gm, cp.x_max, cp.alpha_y), lam_eq
     else:
+        # Piecewise-linear law (2.28)-(2.30) with Table 2.1's stiffnesses.
         x_m_gamma = ca.tan(P["lambda_gm"])
 
-        def law(lam_s, lam_g, camber, F_z):
+        def law_parameters(lam_s, lam_g, camber):
             lam_eq = tires.camber_equivalent_slip(lam_g, camber, P["k_phi"], P["k_gamma"])
-            kx = P["k_lambda"] * F_z / P["F_z_nominal"]
-            ky = P["k_gamma"] * F_z / P["F_z_nominal"]
-            if opts.smooth:
-                fx = tires.smooth_piecewise_linear_force(lam_s, kx, P["lambda_sm"], P["lambda_max"], P["alpha_x"],
-                                                         opts.sharpness)
-                fy = tires.smooth_piecewise_linear_force(lam_eq, ky, x_m_gamma, P["gamma_ratio_max"], P["alpha_y"],
-                                                         opts.sharpness)
-            else:
-                fx = tires.piecewise_linear_force(lam_s, kx, P["lambda_sm"], P["lambda_max"], P["alpha_x"])
-                fy = tires.piecewise_linear_force(lam_eq, ky, x_m_gamma, P["gamma_ratio_max"], P["alpha_y"])
-            return -fx, fy, lam_eq
+            return ((P["k_lambda"], P["lambda_sm"], P["lambda_max"], P["alpha_x"]),
+                    (P["k_gamma"], x_m_gamma, P["gamma_ratio_max"], P["alpha_y"]), lam_eq)
 
-    if opts.tire == "none":
-        def law(lam_s, lam_g, camber, F_z):  # noqa: F811 - bare mechanics, no tire forces
-            return 0 * F_z, 0 * F_z, lam_g
+    def force(x, k, x_m, x_max, alpha):
+        if opts.smooth:
+            return tires.smooth_piecewise_linear_force(x, k, x_m, x_max, alpha, opts.sharpness)
+        return tires.piecewise_linear_force(x, k, x_m, x_max, alpha)
+
+    def law(lam_s, lam_g, camber, F_z):
+        """SAE forces on the vehicle; stiffnesses are per nominal load and scale with F_z ([1])."""
+        law_x, law_y, lam_eq = law_parameters(lam_s, lam_g, camber)
+        if opts.tire == "none":
+            return 0 * F_z, 0 * F_z, lam_eq
+        scale = F_z / P["F_z_nominal"]
+        return -scale * force(lam_s, *law_x), scale * force(lam_eq, *law_y), lam_eq
 
     F_fx, F_fy, lam_feq = law(lambda_fs, lambda_fg, camber_f, F_fz)
     F_rx, F_ry, lam_req = law(lambda_rs, lambda_rg, phi_b, F_rz)
