@@ -398,7 +398,11 @@ def motorcycle(
         States ``X, Y, psi, phi_b, dphi_b, v_rx, v_ry, sigma``; controls
         ``omega_sigma, lambda_fs, lambda_rs``; parameters by name; outputs
         ``phi_s`` (2.2), slips, tire forces, normal loads, ``M_s`` (2.12),
-        accelerations and energy.
+        accelerations and energy.  ``model.metadata["implicit"]`` is the
+        implicit form ``(x, u, acc, p) -> (residual, forces, loads, M, b,
+        J_F)`` with ``acc = (ddphi_b, dv_rx, dv_ry)``: ``residual = 0`` at the
+        model's accelerations, the tire forces are SAE forces on the vehicle
+        at the loads those accelerations imply (2.31).
     """
     opts = options if options is not None else MotorcycleOptions(tire=tire)
     params = params if params is not None else load_params("motorcycle")
@@ -437,6 +441,14 @@ def motorcycle(
     G, F0 = linear_form(forces, acc)
     acc_sol = ca.solve(M + ca.mtimes(Jf, G), -(b + ca.mtimes(Jf, F0)))
     ddphi, dv_rx, dv_ry = acc_sol[0], acc_sol[1], acc_sol[2]
+    # Implicit form E(x, u, acc) = M acc + b + J_F F(x, u, acc) = 0 (rows roll, longitudinal, lateral; / m),
+    # with the tire forces and loads it uses: for controllers that invert the model and for implicit OCPs.
+    p_syms = ca.vertcat(*[P[n] for n in names])
+    implicit = ca.Function(
+        "motorcycle_implicit", [state, control, acc, p_syms],
+        [ca.mtimes(M, acc) + b + ca.mtimes(Jf, forces), forces, ca.vertcat(F_fz, F_rz), M, b, Jf],
+        ["x", "u", "acc", "p"], ["residual", "forces", "loads", "M", "b", "J_F"],
+    )
 
     psi_dot = sigma * v_rx / l
     xdot = ca.vertcat(
@@ -505,7 +517,7 @@ def motorcycle(
         control_bounds=([-math.inf, -1.0, -1.0], [math.inf, 1.0, 1.0]),
         outputs=outputs,
         mirror=Mirror(STATE_MIRROR, CONTROL_MIRROR),
-        metadata={"params": params, "tire_params": tire_params, "options": opts},
+        metadata={"params": params, "tire_params": tire_params, "options": opts, "implicit": implicit},
     )
     return model
 
