@@ -46,6 +46,7 @@ import numpy as np
 
 from singletrack.errors import ConfigError
 from singletrack.models.core import Model
+from singletrack.ocp.paths import require_continuity
 
 __all__ = ["EICGains", "EICLimits", "EICTracking", "require_c4", "eic_symbolic"]
 
@@ -135,14 +136,7 @@ def require_c4(reference, who: str) -> None:
     if not hasattr(reference, "evaluate"):
         raise ConfigError(f"{who}: reference of type {type(reference).__name__} has no evaluate(t, order); "
                           "accepted: a singletrack.ocp.paths trajectory")
-    k = getattr(reference, "continuity", None)
-    if k is None or k < 4:
-        raise ConfigError(
-            f"{who}: reference continuity C^{k} < C^4 required: the tracking law (2.50) needs the third "
-            "derivative of the reference and the internal-equilibrium estimate (2.56b, App. C) the fourth; "
-            "a polyline or a piecewise-linear speed profile is not smooth enough, use a C^4 path and speed "
-            "profile (singletrack.ocp.paths)"
-        )
+    require_continuity(reference, 4, who)
 
 
 @dataclass(frozen=True)

@@ -45,12 +45,15 @@ error ~1e-15); the inverse maps (``s -> tau`` for `ParametricPath`,
 derivative is exact for the function evaluated (chain rule and Faa di Bruno's
 formula from analytic derivatives), so a finite difference of one order
 reproduces the next.  A scalar ``PathTrajectory.evaluate(t)`` on a
-`ClothoidSplinePath` costs some 50 microseconds; there is no Python loop over
-points.  Internally positions are complex numbers ``X + iY``.
+`ClothoidSplinePath` costs some 35 microseconds (one point is evaluated in
+Python scalars, arrays without Python loops over points; ``bench/fig_paths.py``
+times it).  Internally positions are complex numbers ``X + iY``.
 """
 
 from __future__ import annotations
 
+import bisect
+import cmath
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
@@ -85,6 +88,8 @@ __all__ = [
     "require_continuity",
     "smoothstep_coefficients",
     "circle_trajectory",
+    "eight_2_66",
+    "agile_eight_2_67",
     "GENERAL_HALF_LAYOUT",
     "general_path",
     "general_trajectory",
@@ -111,6 +116,10 @@ _CHEB_DEG = 7
 _CHEB_X = np.cos(np.pi * (np.arange(_CHEB_DEG + 1) + 0.5) / (_CHEB_DEG + 1))[::-1]
 _CHEB_VINV = np.linalg.inv(np.vander(_CHEB_X, _CHEB_DEG + 1, increasing=True))
 _CHEB_POW = np.arange(_CHEB_DEG + 1)
+for _a in (_GL8_X, _GL8_W, _GL8_X01, _GL8_W01, _GL16_X, _GL16_W, _GL16_X01, _GL16_W01, _CHEB_X, _CHEB_VINV,
+           _CHEB_POW):
+    _a.setflags(write=False)
+del _a
 
 # Degree of the per-panel Taylor polynomial of a clothoid spline's position.
 _POS_DEG = 13
@@ -193,27 +202,67 @@ def _cont_int(value, name: str) -> int:
     return int(value)
 
 
+def _fdb(P, d, order: int) -> list:
+    """Faa di Bruno rows for sequences of scalars or arrays (see `_compose`)."""
+    out = [P[0]]
+    if order >= 1:
+        d1 = d[1]
+        out.append(P[1] * d1)
+    if order >= 2:
+        d2 = d[2]
+        d11 = d1 * d1
+        out.append(P[2] * d11 + P[1] * d2)
+    if order >= 3:
+        d3 = d[3]
+        out.append(P[3] * (d11 * d1) + P[2] * (3.0 * d1 * d2) + P[1] * d3)
+    if order >= 4:
+        out.append(P[4] * (d11 * d11) + P[3] * (6.0 * d11 * d2) + P[2] * (3.0 * d2 * d2 + 4.0 * d1 * d3)
+                   + P[1] * d[4])
+    return out
+
+
 def _compose(P: np.ndarray, d: np.ndarray, order: int) -> np.ndarray:
     """Faa di Bruno: derivatives of ``z(u(t))`` in ``t`` up to ``order`` (<= 4).
 
     ``P`` (order+1, N), complex ``X + iY``, holds ``d^k z / du^k`` at ``u(t)``;
-    ``d`` (order+1, N) holds ``d^k u / dt^k`` (``d[0]`` unused).
+    ``d`` (order+1, N) holds ``d^k u / dt^k`` (``d[0]`` unused).  A single
+    point is done in Python scalars, which is several times faster than numpy
+    on arrays of length one.
     """
+    if P.shape[1] == 1:
+        return np.array(_fdb(P[:, 0].tolist(), d[:, 0].tolist(), order), dtype=complex)[:, None]
     out = np.empty_like(P)
-    out[0] = P[0]
-    if order >= 1:
-        d1 = d[1]
-        out[1] = P[1] * d1
+    for k, row in enumerate(_fdb(P, d, order)):
+        out[k] = row
+    return out
+
+
+def _chain_s(v, order: int) -> list:
+    """Time derivatives of s (orders 1..order) from v(s) and its s-derivatives (scalars or arrays)."""
+    v0 = v[0]
+    out = [v0]
     if order >= 2:
-        d2 = d[2]
-        d11 = d1 * d1
-        out[2] = P[2] * d11 + P[1] * d2
+        v1 = v[1]
+        out.append(v0 * v1)
     if order >= 3:
-        d3 = d[3]
-        out[3] = P[3] * (d11 * d1) + P[2] * (3.0 * d1 * d2) + P[1] * d3
+        v11 = v1 * v1
+        out.append(v0 * (v0 * v[2] + v11))
     if order >= 4:
-        out[4] = (P[4] * (d11 * d11) + P[3] * (6.0 * d11 * d2) + P[2] * (3.0 * d2 * d2 + 4.0 * d1 * d3)
-                  + P[1] * d[4])
+        out.append(v0 * (v0 * v0 * v[3] + 4.0 * v0 * v1 * v[2] + v11 * v1))
+    return out
+
+
+def _frenet_rows(pos, e, kd, order: int) -> list:
+    """Rows of `_frenet` for scalars or arrays; ``e = exp(i psi)``."""
+    out = [pos, e]
+    if order >= 2:
+        k = kd[0]
+        out.append((1j * k) * e)
+    if order >= 3:
+        k1 = kd[1]
+        out.append((1j * k1 - k * k) * e)
+    if order >= 4:
+        out.append((1j * (kd[2] - k * k * k) - 3.0 * k * k1) * e)
     return out
 
 
@@ -225,20 +274,14 @@ def _frenet(pos: np.ndarray, psi: np.ndarray, kd: np.ndarray, order: int) -> np.
     ``z'''' = (i (kappa'' - kappa^3) - 3 kappa kappa') z'``.
     ``pos`` (N,) complex; ``kd`` (>= order-1, N) holds kappa, kappa', kappa''.
     """
-    out = np.empty((order + 1, pos.shape[0]), dtype=complex)
-    out[0] = pos
     if order == 0:
-        return out
-    e = np.exp(1j * psi)
-    out[1] = e
-    if order >= 2:
-        k = kd[0]
-        out[2] = (1j * k) * e
-    if order >= 3:
-        k1 = kd[1]
-        out[3] = (1j * k1 - k * k) * e
-    if order >= 4:
-        out[4] = (1j * (kd[2] - k * k * k) - 3.0 * k * k1) * e
+        return pos[None].astype(complex)
+    if pos.shape[0] == 1:
+        rows = _frenet_rows(complex(pos[0]), cmath.exp(1j * float(psi[0])), kd[:, 0].tolist(), order)
+        return np.array(rows, dtype=complex)[:, None]
+    out = np.empty((order + 1, pos.shape[0]), dtype=complex)
+    for k, row in enumerate(_frenet_rows(pos, np.exp(1j * psi), kd, order)):
+        out[k] = row
     return out
 
 
@@ -323,9 +366,11 @@ class _PiecewisePoly:
 
     @classmethod
     def from_ppoly(cls, pp: interpolate.PPoly, max_deriv: int) -> _PiecewisePoly:
-        x = pp.x
-        w = np.diff(x)
-        c = pp.c[::-1].T  # (n, k+1), lowest power of (x - x_i) first
+        w = np.diff(pp.x)
+        keep = w > 0  # repeated spline knots give empty intervals
+        x = np.append(pp.x[:-1][keep], pp.x[1:][keep][-1])
+        w = w[keep]
+        c = pp.c[::-1, keep].T  # (n, k+1), lowest power of (x - x_i) first
         c = c * w[:, None] ** np.arange(c.shape[1])
         return cls(x, c, max_deriv)
 
@@ -354,6 +399,11 @@ class Path(ABC):
     Every method is vectorized over ``s`` of shape (N,); a scalar ``s`` gives
     the shapes listed with the ``N`` axis dropped.  Signs follow SAE axes
     (module docstring): positive curvature is a right turn.
+
+    A new kind of path subclasses `Path`, sets the three attributes and
+    implements ``_eval(s, order)`` (complex ``X + iY`` derivatives, shape
+    (order+1, N), at ``s`` already reduced to one lap) and ``_heading(s)``;
+    `PathTrajectory` and the public methods build on those two.
     """
 
     length: float
@@ -600,7 +650,7 @@ class ParametricPath(Path):
         smin = min(sig_nodes.min(), sig_knots.min())
         if not smin > 1e-9 * sig_knots.max():
             bad = knots[np.argmin(sig_knots)]
-            raise ConfigError(f"fn is not a regular curve: |dp/dtau| ~ {smin!r} near tau = {bad!r}; "
+            raise ConfigError(f"fn is not a regular curve: |dp/dtau| ~ {float(smin):.3g} near tau = {float(bad):.6g}; "
                               "arc length needs dp/dtau != 0 on tau_range")
         head = np.unwrap(np.angle(D[1]))
         L = float(s_knots[-1])
@@ -1147,7 +1197,7 @@ def _knots_speeds(points, speeds, domain):
         raise ConfigError("points must be strictly increasing")
     if (domain == "s" and not (v > 0).all()) or (domain == "t" and not (v >= 0).all()):
         raise ConfigError(f"speeds must be {'> 0' if domain == 's' else '>= 0'} m/s for domain {domain!r}, got "
-                          f"min {v.min()!r}")
+                          f"min {float(v.min()):.6g}")
     x.setflags(write=False)
     v.setflags(write=False)
     return x, v
@@ -1237,7 +1287,7 @@ class SplineSpeed(SpeedProfile):
         fine = np.linspace(x[0], x[-1], 20 * x.shape[0] + 1)
         vmin = self._derivs(fine, 0)[0].min()
         if self.domain == "s" and not vmin > 0:
-            raise ConfigError(f"the quintic spline through speeds dips to {vmin!r} m/s; it must stay > 0")
+            raise ConfigError(f"the quintic spline through speeds dips to {float(vmin):.6g} m/s; it must stay > 0")
 
     def _derivs(self, x, order):
         if self._period is not None:
@@ -1516,7 +1566,7 @@ class PathTrajectory(Trajectory):
       ``t(s) = int ds / v(s)``, are tabulated by 16-point Gauss-Legendre
       quadrature, and ``s(t)`` is stored per time panel as a degree-7
       interpolant at Chebyshev nodes (the nodes solved by Newton's method),
-      error ~1e-12 m.  At evaluation ``s`` comes from that interpolant and
+      error ~1e-11 m over a 2.4 km lap.  At evaluation ``s`` comes from that interpolant and
       its derivatives from the exact chain rule ``s' = v``, ``s'' = v v_s``,
       ``s''' = v (v v_ss + v_s^2)``,
       ``s'''' = v (v^2 v_sss + 4 v v_s v_ss + v_s^3)``.
@@ -1567,7 +1617,7 @@ class PathTrajectory(Trajectory):
             nodes = knots[:-1, None] + h[:, None] * _GL16_X01
             v_n = sp._derivs(nodes, 0)[0]
             if not (v_n > 0).all():
-                raise ConfigError(f"speed must be > 0 on the path (min {v_n.min()!r} m/s), since ds/dt = v(s)")
+                raise ConfigError(f"speed must be > 0 on the path (min {float(v_n.min()):.6g} m/s), since ds/dt = v(s)")
             tk = np.concatenate([[0.0], np.cumsum(h * ((1.0 / v_n) @ _GL16_W01))])
             if self.path.closed:
                 cont = min(cont, self._seam(sp, L))
@@ -1611,6 +1661,11 @@ class PathTrajectory(Trajectory):
         _set(self, "_inv_dt", 2.0 / np.diff(tk))
         _set(self, "_sk", knots)
         _set(self, "_coef", vals @ _CHEB_VINV.T)
+        # Python copies for the one-point fast path (bisect into the interior knots; Horner, highest power first)
+        _set(self, "_tk_inner_list", tk[1:-1].tolist())
+        _set(self, "_tk_list", tk[:-1].tolist())
+        _set(self, "_inv_dt_list", self._inv_dt.tolist())
+        _set(self, "_coef_list", self._coef[:, ::-1].tolist())
         _set(self, "duration", duration)
         _set(self, "period", period)
         _set(self, "continuity", min(self.path.continuity, cont + 1))
@@ -1635,8 +1690,8 @@ class PathTrajectory(Trajectory):
         for k in range(4):
             if abs(a[k, 0] - a[k, 1]) > 1e-7 * scale[k]:
                 if k == 0:
-                    raise ConfigError(f"closed path: the speed must match across the seam, v(0) = {a[0, 0]!r} m/s "
-                                      f"but v(length) = {a[0, 1]!r} m/s")
+                    raise ConfigError(f"closed path: the speed must match across the seam, v(0) = {float(a[0, 0]):.12g} m/s "
+                                      f"but v(length) = {float(a[0, 1]):.12g} m/s")
                 return k - 1
         return ANALYTIC
 
@@ -1647,30 +1702,40 @@ class PathTrajectory(Trajectory):
 
     def _progress(self, t: np.ndarray, order: int) -> np.ndarray:
         """s(t) (counted over laps) and its time derivatives, (order+1, N)."""
+        sp = self.speed
+        if t.shape[0] == 1:
+            # one point (a control step): Python scalars, several times faster than numpy here
+            tt = float(t[0])
+            laps = 0.0
+            if self.period is not None:
+                laps = math.floor(tt / self.period)
+                tt -= laps * self.period
+            j = bisect.bisect_right(self._tk_inner_list, tt)
+            x = (tt - self._tk_list[j]) * self._inv_dt_list[j] - 1.0
+            s = 0.0
+            for c in self._coef_list[j]:
+                s = s * x + c
+            rows = [s]
+            if order >= 1:
+                if sp.domain == "s":
+                    rows += _chain_s(sp._derivs(np.array([s]), order - 1)[:, 0].tolist(), order)
+                else:
+                    rows += sp._derivs(np.array([tt]), order - 1)[:, 0].tolist()
+            rows[0] += laps * self.path.length
+            return np.array(rows)[:, None]
         laps = 0.0
         if self.period is not None:
-            T = self.period
-            laps = np.floor(t * (1.0 / T))
-            t = t - laps * T
+            laps = np.floor(t * (1.0 / self.period))
+            t = t - laps * self.period
         j = np.searchsorted(self._tk_inner, t, side="right")
         x = (t - self._tk[j]) * self._inv_dt[j] - 1.0
         s = (self._coef[j] * x[:, None] ** _CHEB_POW).sum(-1)
         out = np.empty((order + 1, t.shape[0]))
         out[0] = s
         if order >= 1:
-            sp = self.speed
             if sp.domain == "s":
-                v = sp._derivs(s, order - 1)
-                v0 = v[0]
-                out[1] = v0
-                if order >= 2:
-                    v1 = v[1]
-                    out[2] = v0 * v1
-                if order >= 3:
-                    v11 = v1 * v1
-                    out[3] = v0 * (v0 * v[2] + v11)
-                if order >= 4:
-                    out[4] = v0 * (v0 * v0 * v[3] + 4.0 * v0 * v1 * v[2] + v11 * v1)
+                for k, row in enumerate(_chain_s(sp._derivs(s, order - 1), order)):
+                    out[k + 1] = row
             else:
                 out[1:] = sp._derivs(t, order - 1)
         if self.period is not None:
@@ -1760,6 +1825,16 @@ def circle_trajectory(radius: float, speed: float, direction: int = 1) -> PathTr
     return PathTrajectory(path, ConstantSpeed(speed))
 
 
+def eight_2_66() -> LissajousTrajectory:
+    """The "8" of eq. (2.66) (Sec. 2.6.3, Fig. 2.13); same as `LissajousTrajectory.eight_2_66`."""
+    return LissajousTrajectory.eight_2_66()
+
+
+def agile_eight_2_67() -> LissajousTrajectory:
+    """The agile "8" of eq. (2.67) (Fig. 2.17); same as `LissajousTrajectory.agile_eight_2_67`."""
+    return LissajousTrajectory.agile_eight_2_67()
+
+
 #: Half of the general course (net turn pi to the right); `general_path` repeats it twice.
 GENERAL_HALF_LAYOUT: tuple[Primitive, ...] = (
     Straight(300.0),
@@ -1785,7 +1860,7 @@ def general_path(transition_length: float = 30.0) -> ClothoidSplinePath:
     return ClothoidSplinePath(GENERAL_HALF_LAYOUT * 2, transition_length=transition_length, closed=True)
 
 
-def general_trajectory(v_max: float = 20.0, a_lat_max: float = 3.0, smoothing_length: float = 40.0
+def general_trajectory(v_max: float = 20.0, a_lat_max: float = 3.0, smoothing_length: float = 60.0
                        ) -> PathTrajectory:
     """The "general motorcycle trajectory" of Sec. 2.5.3 (Figs. 2.7-2.9), re-designed.
 
@@ -1799,10 +1874,13 @@ def general_trajectory(v_max: float = 20.0, a_lat_max: float = 3.0, smoothing_le
     What we chose: the closed course `general_path` (2393 m per lap: radii
     150, 80 and 60 m, straights of 100-300 m, 30 m C^3 curvature transitions)
     at the `CurvatureSpeedProfile` speed with ``v_max = 20`` m/s,
-    ``a_lat_max = 3`` m/s^2 and a 40 m envelope.  The exact lap numbers
-    (duration, speed range, lateral acceleration) are in
-    ``docs/reproduction.md`` and ``bench/fig_paths.py``.  Continuity C^5;
-    periodic (``period`` is the lap time).
+    ``a_lat_max = 3`` m/s^2 and a 60 m envelope.  One lap takes 168.2 s; the
+    speed stays within 11.14-20 m/s, the lateral acceleration below
+    2.07 m/s^2 (steady roll 11.9 deg, less than the 25 m "8"'s 14.6 deg) and
+    the longitudinal one within -2.76..+3.16 m/s^2, with acceleration peaks
+    at 37, 83, 121 and 167 s (the text's event "around 120 s").
+    ``bench/fig_paths.py`` prints these numbers.  Continuity C^5; periodic
+    (``period`` is the lap time).
     """
     path = general_path()
     return PathTrajectory(path, CurvatureSpeedProfile(path, v_max, a_lat_max, smoothing_length))

@@ -178,7 +178,7 @@ def test_straight_line_runs_without_nan_or_input_jumps():
 
 
 def test_non_c4_reference_is_refused():
-    with pytest.raises(ConfigError, match=r"C\^0 < C\^4"):
+    with pytest.raises(ConfigError, match=r"C\^0 < C\^4 required"):
         EICTracking(PLANT, Polyline())
     with pytest.raises(ConfigError, match="evaluate"):
         EICTracking(PLANT, object())
