@@ -2,7 +2,8 @@
 
 Commands
 --------
-simulate   steer-step entry into a steady turn of the Ch.2 motorcycle (the demo)
+simulate     steer-step entry into a steady turn of the Ch.2 motorcycle (the demo)
+closed-loop  the Ch.2 scenarios with the EIC and velocity-field controllers
 params     print a parameter set with units and sources
 whipple    eigenvalues and critical speeds of the Meijaard 2007 benchmark bicycle
 
@@ -86,6 +87,22 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--seed", type=int, default=0, help="noise seed (default: %(default)s)")
     sim.add_argument("--out", type=Path, default=None, metavar="DIR", help="output folder (default: results/simulate)")
 
+    cl = sub.add_parser("closed-loop", help="run a Ch.2 scenario with the EIC or velocity-field controller",
+                        description="The dissertation's Ch.2 simulation scenarios (section 2.5.3, 2.6.3); "
+                                    "writes trajectory.nc, figures and metrics.json.")
+    cl.add_argument("--scenario", required=True, choices=["general", "eight-tracking", "eight-path", "agile-eight"])
+    cl.add_argument("--controller", choices=["eic", "velocity-field"], default=None,
+                    help="default: eic for general/eight-tracking, velocity-field for eight-path/agile-eight")
+    cl.add_argument("--variant", choices=["text", "augmented"], default="text",
+                    help="velocity field as printed, or with our feed-forward and error scaling")
+    cl.add_argument("--v0", type=_finite, default=None, metavar="M_PER_S",
+                    help="initial speed (default: the scenario's; 0 = the reference speed at its start)")
+    cl.add_argument("--beta2", type=_finite, default=None, help="self-pacing parameter beta_2 of (2.64)")
+    cl.add_argument("--t-final", type=_positive("--t-final"), default=None, metavar="S", help="simulated time, s")
+    cl.add_argument("--seed", type=int, default=0, help="noise seed (default: %(default)s)")
+    cl.add_argument("--out", type=Path, default=None, metavar="DIR",
+                    help="output folder (default: results/closed-loop/SCENARIO)")
+
     par = sub.add_parser("params", help="print a parameter set with units and sources")
     par.add_argument("name", help="motorcycle, coupled_tire, bikebot, psecr, beam_spring, rider_sensing, rider_bicycle")
 
@@ -157,6 +174,20 @@ def _simulate(args) -> int:
     return 0
 
 
+def _closed_loop(args) -> int:
+    from singletrack.analysis.scenarios import run_scenario
+
+    out = args.out or Path("results") / "closed-loop" / args.scenario
+    result = run_scenario(args.scenario, args.controller, out=out, seed=args.seed, t_final=args.t_final,
+                          beta_2=args.beta2, v0=args.v0, variant=args.variant, progress=sys.stderr.isatty())
+    m = result.metrics
+    lap = "no lap" if m["lap_time_s"] is None else f"lap {m['lap_time_s']:.1f} s"
+    print(f"{args.scenario} ({result.controller}): {m['termination']} at t = {m['t_end_s']:.2f} s; "
+          f"position error rms {m['rms_position_error_m']:.2f} m, max {m['max_position_error_m']:.2f} m; "
+          f"max roll {m['max_roll_deg']:.1f} deg; {lap}; wall {m['wall_time_s']:.1f} s; wrote {out}/")
+    return 0
+
+
 def _params(args) -> int:
     from singletrack.models.params import load_params
 
@@ -209,7 +240,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
-    handlers = {"simulate": _simulate, "params": _params, "whipple": _whipple}
+    handlers = {"simulate": _simulate, "closed-loop": _closed_loop, "params": _params, "whipple": _whipple}
     try:
         return handlers[args.command](args)
     except SingletrackError as exc:

@@ -1,0 +1,27 @@
+"""Everything that runs inside a control loop: the simulator, the Controller protocol, controllers.
+
+simulate, MeasurementNoise, Disturbance
+    The closed-loop simulator (`singletrack.mpc.simulate`).
+Controller, Measurement, FeedForward, ConstantControl
+    The controller protocol and open-loop controllers (`singletrack.mpc.controller`).
+EICTracking
+    The dissertation's EIC trajectory tracking, §2.5 (`singletrack.mpc.eic`).
+VelocityFieldPathFollowing
+    The dissertation's velocity-field path following, §2.6 (`singletrack.mpc.velocity_field`).
+SteerStepController
+    The demo's steer step into a steady turn (`singletrack.mpc.steer_step`).
+"""
+
+from singletrack.mpc.controller import ConstantControl, Controller, FeedForward, Measurement
+from singletrack.mpc.eic import EICGains, EICLimits, EICTracking
+from singletrack.mpc.simulate import Disturbance, MeasurementNoise, SimulationWarning, Termination, simulate
+from singletrack.mpc.steer_step import SteerStepController, SteerStepOptions
+from singletrack.mpc.velocity_field import VelocityFieldOptions, VelocityFieldPathFollowing
+
+__all__ = [
+    "simulate", "MeasurementNoise", "Disturbance", "SimulationWarning", "Termination",
+    "Controller", "Measurement", "FeedForward", "ConstantControl",
+    "EICTracking", "EICGains", "EICLimits",
+    "VelocityFieldPathFollowing", "VelocityFieldOptions",
+    "SteerStepController", "SteerStepOptions",
+]

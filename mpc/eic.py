@@ -73,14 +73,19 @@ class EICGains:
         ``beta`` of the dynamic inverter (2.60), 1/s per (m/s^2): the inverter
         converges at the rate ``beta dF/dphi`` (~ ``beta g``).
     sigma_blend : float
-        Steering level below which the lateral row yields to the Remark 2.4 split.
+        Steering level below which the lateral row yields to the Remark 2.4 split:
+        the lateral row's weight is ``sigma^2 / (sigma^2 + sigma_blend^2)``.  The
+        literal (2.42) is ``sigma_blend -> 0``.  With the §2.6.3 noise on ``v_ry``
+        (0.02 m/s) that literal inversion amplifies the lateral-force error by
+        ``1/sigma`` and saturates the front brake; the default 1.0 keeps the
+        lateral row as a weak preference (``bench/eic_blend_scan.py``).
     """
 
     external_pole: float = 0.8
     internal_frequency: float = 2.0
     internal_damping: float = 1.0
     inverter_gain: float = 2.0
-    sigma_blend: float = 0.02
+    sigma_blend: float = 1.0
 
     def __post_init__(self) -> None:
         for name in ("external_pole", "internal_frequency", "internal_damping", "inverter_gain", "sigma_blend"):
