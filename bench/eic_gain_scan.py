@@ -12,26 +12,11 @@ import json
 import time
 from pathlib import Path
 
-import numpy as np
-
 from singletrack.models import IntegratorOptions, motorcycle
 from singletrack.models.ch2_motorcycle import steady_turn
 from singletrack.mpc.eic import EICGains, EICTracking
 from singletrack.mpc.simulate import simulate
-
-
-class Circle:
-    continuity = 99
-
-    def __init__(self, radius, speed):
-        self.R, self.w = radius, speed / radius
-
-    def evaluate(self, t, order=4):
-        k = np.arange(order + 1)[:, None]
-        ph = self.w * t + k * np.pi / 2
-        out = np.hstack([self.R * self.w**k * np.sin(ph), -self.R * self.w**k * np.cos(ph)])
-        out[0, 1] += self.R
-        return out
+from singletrack.ocp.paths import circle_trajectory
 
 
 def main():
@@ -44,7 +29,7 @@ def main():
         for pole in (0.3, 0.5, 0.8):
             for freq in (2.0, 3.0, 4.0, 5.0):
                 t0 = time.perf_counter()
-                ctrl = EICTracking(plant, Circle(radius, speed), gains=EICGains(external_pole=pole,
+                ctrl = EICTracking(plant, circle_trajectory(radius, speed), gains=EICGains(external_pole=pole,
                                                                               internal_frequency=freq))
                 ds = simulate(plant, ctrl, x0, 20.0, 0.005, control_period=0.02,
                               integrator=IntegratorOptions("rk4", substeps=2),

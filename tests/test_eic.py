@@ -11,27 +11,12 @@ from singletrack.models import IntegratorOptions, load_params, motorcycle
 from singletrack.models.ch2_motorcycle import steady_turn
 from singletrack.mpc.eic import EICGains, EICTracking, eic_symbolic
 from singletrack.mpc.simulate import simulate
+from singletrack.ocp.paths import circle_trajectory
 
 PARAMS = load_params("motorcycle")
 PLANT = motorcycle(tire="piecewise")
 # The point-mass frame of (2.9) as a parameter vector (the loader refuses zero inertias for plants).
 POINT_MASS_P = PLANT.parameters(I_xx=1e-9, I_yy=0.0, I_zz=0.0, I_xz=0.0, J_s=0.0)
-
-
-class Circle:
-    """X = R sin(w t), Y = R (1 - cos(w t)): a right turn in SAE axes, speed v = w R; analytic, C^inf."""
-
-    continuity = 99
-
-    def __init__(self, radius, speed):
-        self.R, self.w = radius, speed / radius
-
-    def evaluate(self, t, order=4):
-        k = np.arange(order + 1)[:, None]
-        ph = self.w * t + k * np.pi / 2
-        out = np.hstack([self.R * self.w**k * np.sin(ph), -self.R * self.w**k * np.cos(ph)])
-        out[0, 1] += self.R
-        return out
 
 
 class Straight:
@@ -115,7 +100,7 @@ def test_dynamic_inverter_converges_exponentially_to_the_root():
     gains = EICGains(inverter_gain=2.0)
     R, v = 40.0, 12.0
     turn = steady_turn(PLANT, v, PARAMS.l / R, POINT_MASS_P)
-    ctrl = EICTracking(PLANT, Circle(R, v), gains=gains, p=POINT_MASS_P)
+    ctrl = EICTracking(PLANT, circle_trajectory(R, v), gains=gains, p=POINT_MASS_P)
     w = ctrl._w(turn.state, np.zeros(2))
     sym = ctrl.sym
     # A reference met exactly by the steady turn (zero errors, jerk = U = -psi_dot^2 velocity): then
@@ -153,7 +138,7 @@ def test_eic_converges_on_a_circle_from_an_offset():
     turn = steady_turn(PLANT, v, PARAMS.l / R)
     x0 = turn.state.copy()
     x0[1] += 0.5
-    ds = _run(EICTracking(PLANT, Circle(R, v)), x0, 30.0)
+    ds = _run(EICTracking(PLANT, circle_trajectory(R, v)), x0, 30.0)
     assert ds.attrs["termination"] == "completed"
     e = ds["info_position_error"].values
     t = ds["control_time"].values
