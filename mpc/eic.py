@@ -273,6 +273,12 @@ class EICTracking:
         self.use_measured_acceleration = use_measured_acceleration
         self.sym = eic_symbolic(model, self.p, self.gains)
         self._implicit = model.metadata["implicit"]
+        # Longitudinal tire forces and their slip derivatives (AD), for inverting the tire law.
+        xs, accs, ps = ca.SX.sym("x", model.nx), ca.SX.sym("acc", 3), ca.SX.sym("p", model.np)
+        omega, slips = ca.SX.sym("omega_sigma"), ca.SX.sym("slips", 2)
+        F_long = self._implicit(xs, ca.vertcat(omega, slips), accs, ps)[1][[0, 2]]
+        self._long_forces = ca.Function("long_forces", [xs, ca.vertcat(omega, slips), accs, ps],
+                                        [F_long, ca.jacobian(F_long, slips)])
         self._ix = {n: i for i, n in enumerate(model.state_names)}
         self._l = float(self.p[model.p.index("l")])
         self._t_prev: float | None = None
@@ -320,7 +326,7 @@ class EICTracking:
         u = np.array([omega_sigma, self._slips[0], self._slips[1]])
         # Roll row: no tire force enters it, so phi_ddot follows from the target accelerations.
         res, _, _, M, b, JF = (np.array(v) for v in self._implicit(x, u, np.r_[0.0, a_target], self.p))
-        M, b, JF = M, b.ravel(), JF
+        b = b.ravel()
         ddphi = -(b[0] + M[0, 1] * a_target[0] + M[0, 2] * a_target[1]) / M[0, 0]
         acc = np.r_[ddphi, a_target]
         info = {"clip_front_traction": False, "clip_lambda_fs": False, "clip_lambda_rs": False}
@@ -361,21 +367,19 @@ class EICTracking:
         return max(-F[0], 0.0)
 
     def _invert_slips(self, x, u, acc, F_target, lam0):
-        """Newton on the tire law for (lambda_fs, lambda_rs) with F_fx, F_rx = F_target (monotone branch)."""
-        lam = np.clip(lam0, -self.limits.lambda_rear_max, self.limits.lambda_rear_max)
-        h = 1e-7
+        """Newton on the tire law for (lambda_fs, lambda_rs) with (F_fx, F_rx) = F_target (monotone branch).
+
+        The two forces depend each on its own slip only, so the Jacobian is diagonal; a flat law
+        (beyond the peak) gets a small negative slope so that Newton moves back toward the peak.
+        """
+        lim = np.array([1.5 * self.limits.lambda_front_max, 1.5 * self.limits.lambda_rear_max])
+        lam = np.clip(lam0, -lim, lim)
         for _ in range(6):
-            uu = np.array([u[0], lam[0], lam[1]])
-            F = np.array(self._implicit(x, uu, acc, self.p)[1]).ravel()[[0, 2]]
-            # Derivatives by a forward difference (the laws are piecewise linear: exact inside a segment).
-            Fp_f = np.array(self._implicit(x, uu + [0, h, 0], acc, self.p)[1]).ravel()[0]
-            Fp_r = np.array(self._implicit(x, uu + [0, 0, h], acc, self.p)[1]).ravel()[2]
-            d = np.array([(Fp_f - F[0]) / h, (Fp_r - F[1]) / h])
+            F, J = self._long_forces(x, np.array([u[0], lam[0], lam[1]]), acc, self.p)
+            F, d = np.array(F).ravel(), np.diag(np.array(J))
             d = np.where(np.abs(d) > 1e-6, d, -1e-6)
             step = (F_target - F) / d
-            lam = lam + step
-            lam = np.clip(lam, [-1.5 * self.limits.lambda_front_max, -1.5 * self.limits.lambda_rear_max],
-                          [1.5 * self.limits.lambda_front_max, 1.5 * self.limits.lambda_rear_max])
+            lam = np.clip(lam + step, -lim, lim)
             if np.abs(step).max() < 1e-12:
                 break
         return lam
