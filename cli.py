@@ -4,6 +4,7 @@ Commands
 --------
 simulate     steer-step entry into a steady turn of the Ch.2 motorcycle (the demo)
 closed-loop  the Ch.2 scenarios with the EIC and velocity-field controllers
+topp         time-optimal speed profile along a path (reachability, SOCP, toppra)
 params     print a parameter set with units and sources
 whipple    eigenvalues and critical speeds of the Meijaard 2007 benchmark bicycle
 
@@ -102,6 +103,13 @@ def build_parser() -> argparse.ArgumentParser:
     cl.add_argument("--seed", type=int, default=0, help="noise seed (default: %(default)s)")
     cl.add_argument("--out", type=Path, default=None, metavar="DIR",
                     help="output folder (default: results/closed-loop/SCENARIO)")
+
+    from singletrack.analysis.topp_report import add_topp_arguments
+
+    tp = sub.add_parser("topp", help="time-optimal speed profile along a path (TOPP)",
+                        description="Fastest speed profile under friction-ellipse, lean, load-transfer, speed and "
+                                    "power limits; writes profile.nc, speed.png, gg.png, active.png, result.json.")
+    add_topp_arguments(tp)
 
     par = sub.add_parser("params", help="print a parameter set with units and sources")
     par.add_argument("name", help="motorcycle, coupled_tire, bikebot, psecr, beam_spring, rider_sensing, rider_bicycle")
@@ -240,7 +248,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
-    handlers = {"simulate": _simulate, "closed-loop": _closed_loop, "params": _params, "whipple": _whipple}
+    from singletrack.analysis.topp_report import topp_cli
+
+    handlers = {"simulate": _simulate, "closed-loop": _closed_loop, "params": _params, "whipple": _whipple,
+                "topp": topp_cli}
     try:
         return handlers[args.command](args)
     except SingletrackError as exc:

@@ -77,3 +77,12 @@ def test_params_and_whipple_commands(tmp_path, capsys):
     assert summary["weave_speed_m_s"] == pytest.approx(4.29238253634111, abs=1e-10)
     assert summary["capsize_speed_m_s"] == pytest.approx(6.02426201538837, abs=1e-10)
     assert (tmp_path / "eigenvalues.png").stat().st_size > 0
+
+
+def test_topp_command_writes_result_with_stable_keys(tmp_path, capsys):
+    assert main(["topp", "--path", "eight", "--model", "point-mass", "--grid", "300", "--out", str(tmp_path)]) == 0
+    result = json.loads((tmp_path / "result.json").read_text())
+    assert {"lap_time_s", "method", "grid", "solve_time_s", "status"} <= set(result)
+    # Point mass, mu = 1, rest to rest on (2.66): the SOCP reference at N = 1000 is 20.398 s (bench/topp.py);
+    # a coarser grid cannot be more than ~0.5% off that.
+    assert result["lap_time_s"] == pytest.approx(20.398, rel=5e-3)
