@@ -5,6 +5,7 @@ Commands
 simulate     steer-step entry into a steady turn of the Ch.2 motorcycle (the demo)
 closed-loop  the Ch.2 scenarios with the EIC and velocity-field controllers
 topp         time-optimal speed profile along a path (reachability, SOCP, toppra)
+contact      Ch.4 tire-road contact: stick-slip maps and stresses
 params     print a parameter set with units and sources
 whipple    eigenvalues and critical speeds of the Meijaard 2007 benchmark bicycle
 
@@ -110,6 +111,15 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Fastest speed profile under friction-ellipse, lean, load-transfer, speed and "
                                     "power limits; writes profile.nc, speed.png, gg.png, active.png, result.json.")
     add_topp_arguments(tp)
+
+    ct = sub.add_parser("contact", help="Ch.4 tire-road contact figures (Figs 4.13, 4.15-4.18)",
+                        description="Beam-spring stick-slip contact solved as a convex program; writes the "
+                                    "deformation/stick-slip maps and centre-line stresses and contact_summary.json.")
+    ct.add_argument("--fx", type=_finite, nargs="+", default=[44.5, 89.0, 133.5], help="F_fx values, N")
+    ct.add_argument("--fy", type=_finite, nargs="+", default=[44.5, 89.0, 133.5], help="F_fy values, N")
+    ct.add_argument("--bending-sign", dest="bending_sign", choices=["printed", "restoring"], default="printed",
+                    help="sign of the bending force (4.12): as printed, or restoring (docs/errata.md)")
+    ct.add_argument("--out", type=Path, default=Path("results") / "contact", metavar="DIR")
 
     par = sub.add_parser("params", help="print a parameter set with units and sources")
     par.add_argument("name", help="motorcycle, coupled_tire, bikebot, psecr, beam_spring, rider_sensing, rider_bicycle")
@@ -248,10 +258,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
+    from singletrack.analysis.contact_report import contact_cli
     from singletrack.analysis.topp_report import topp_cli
 
     handlers = {"simulate": _simulate, "closed-loop": _closed_loop, "params": _params, "whipple": _whipple,
-                "topp": topp_cli}
+                "topp": topp_cli, "contact": contact_cli}
     try:
         return handlers[args.command](args)
     except SingletrackError as exc:

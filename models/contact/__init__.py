@@ -1,1 +1,35 @@
 """Tire-road contact (Ch.4): normal pressure, beam-spring stick-slip as a QP/LCP, PSECR sensor model."""
+
+from singletrack.models.contact.beam_spring import (
+    Algorithm1Options,
+    Algorithm1Result,
+    BeamNetwork,
+    algorithm1,
+    beam_network,
+    network_loads,
+    solve_beam_spring,
+)
+from singletrack.models.contact.pressure import (
+    DEFAULT_PATCH,
+    FourierMichell,
+    PatchCoefficients,
+    fourier_michell,
+    normal_pressure,
+    patch_geometry,
+    patch_radii,
+)
+from singletrack.models.contact.stick_slip import (
+    ContactStatus,
+    NetworkSolution,
+    TangentialSolution,
+    halfspace_compliance,
+    solve_network,
+    solve_tangential,
+)
+
+__all__ = [
+    "Algorithm1Options", "Algorithm1Result", "BeamNetwork", "algorithm1", "beam_network", "network_loads",
+    "solve_beam_spring", "DEFAULT_PATCH", "FourierMichell", "PatchCoefficients", "fourier_michell",
+    "normal_pressure", "patch_geometry", "patch_radii", "ContactStatus", "NetworkSolution",
+    "TangentialSolution", "halfspace_compliance", "solve_network", "solve_tangential",
+]

@@ -1,0 +1,476 @@
+"""Beam-spring network tire model of Sec. 4.3 and its Algorithm 1.
+
+The contact patch is cut into N square beams (side c, height 2h) on a c x c grid
+inside the ellipse x^2/L_x^2 + y^2/L_y^2 <= 1.  Neighbouring beams (8-neighbour
+topology) are joined by springs k_e = 2 E h (4.10) with the geometric law (4.11);
+each beam carries a bending force f_b = k_b delta (4.12)-(4.13), k_b = 3EI/(2h)^3,
+I = c^4/12; boundary beams carry the side-wall force (4.16)-(4.19).
+
+Two loading interpretations of f_b (``bending``):
+
+- ``"load"`` (Algorithm 1): f_b is a prescribed load from (4.12) at the current
+  total force; equilibrium (4.9) then gives ``sum f_f = F_f`` exactly.
+- ``"spring"``: (4.12) prescribes the deflection of the beam *base*; the bending
+  force is ``k_b (delta - w)`` with w the tip slip (adds k_b to the stiffness).
+  This is the brush-model reading; with k_e = 0 it reduces to the brush
+  ``f = clip(-k_b delta, +-mu fz)``.
+
+``w`` is the tip displacement on the road (zero in stick), in m.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+import scipy.integrate as si
+import scipy.sparse as sp
+
+from singletrack.errors import ConfigError, ModelError
+from singletrack.models.contact.stick_slip import ContactStatus, NetworkSolution, solve_network
+
+__all__ = [
+    "BeamNetwork",
+    "beam_network",
+    "network_loads",
+    "solve_beam_spring",
+    "Algorithm1Options",
+    "Algorithm1Result",
+    "algorithm1",
+    "boundary_integral",
+]
+
+
+@dataclass(frozen=True)
+class BeamNetwork:
+    """Geometry and stiffness of the beam-spring network.
+
+    Attributes
+    ----------
+    centers : ndarray, shape (N, 2)
+        Beam centres (x toward the leading edge, y lateral), m.
+    boundary : ndarray of bool, shape (N,)
+        True for beams on dP (at least one of the 8 neighbours outside P).
+    edges : ndarray of int, shape (M, 2)
+        Spring end beams (i < j).
+    rest : ndarray, shape (M,)
+        Rest lengths |u_j0 - u_i0| (c or sqrt(2) c), m.
+    pn : ndarray, shape (N,)
+        Normal pressure at each beam, Pa.
+    fz : ndarray, shape (N,)
+        Normal force of each beam, f_z^i = P_n^i c^2, N.
+    c, h, E, G, nu, mu, Lx, Ly, H, R_c : float
+        Grid size, half thickness, moduli, Poisson ratio, friction, patch radii,
+        rotation-axis distances of (4.16) for x (H) and y (R_c - (R_o - H)), SI.
+    k_e, k_b : float
+        Spring (4.10) and bending (4.13) stiffness, N/m.
+    """
+
+    centers: np.ndarray
+    boundary: np.ndarray
+    edges: np.ndarray
+    rest: np.ndarray
+    pn: np.ndarray
+    fz: np.ndarray
+    c: float
+    h: float
+    E: float
+    G: float
+    nu: float
+    mu: float
+    Lx: float
+    Ly: float
+    H: float
+    H_y: float
+    k_e: float
+    k_b: float
+    K_x: float = field(default=np.nan)
+    K_y: float = field(default=np.nan)
+
+    @property
+    def n(self) -> int:
+        return len(self.centers)
+
+    def stiffness(self, bending: Literal["load", "spring"] = "load", k_e: float | None = None) -> sp.csc_matrix:
+        """Linearised stiffness of (4.10)-(4.11), shape (2N, 2N), ordering [x.., y..], N/m.
+
+        Small-displacement limit of (4.11): each spring is axial,
+        f_e^{ij} = k_e e e^T (w_j - w_i) with e the unit rest direction.
+        """
+        ke = self.k_e if k_e is None else float(k_e)
+        n = self.n
+        i, j = self.edges[:, 0], self.edges[:, 1]
+        d = self.centers[j] - self.centers[i]
+        e = d / np.linalg.norm(d, axis=1)[:, None]
+        rows, cols, vals = [], [], []
+        for a in range(2):
+            for b in range(2):
+                kab = ke * e[:, a] * e[:, b]
+                ia, ib = i + a * n, i + b * n
+                ja, jb = j + a * n, j + b * n
+                rows += [ia, ja, ia, ja]
+                cols += [ib, jb, jb, ib]
+                vals += [kab, kab, -kab, -kab]
+        K = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                          shape=(2 * n, 2 * n))
+        if bending == "spring":
+            K = K + self.k_b * sp.eye(2 * n, format="csc")
+        return K.tocsc()
+
+
+def boundary_integral(L_major: float, L_minor: float, H: float) -> float:
+    """K_x of (4.18): int_0^{Lx} sqrt(H^2 + x^2) sqrt(1 + Ly^2 x^2/(Lx^2 (Lx^2 - x^2))) dx, m^2.
+
+    The integrable 1/sqrt endpoint singularity is removed by x = Lx sin t.
+    """
+    def integrand(t):
+        x = L_major * np.sin(t)
+        # ds = sqrt(dx^2 + dy^2) with x = Lx sin t, y = Ly cos t
+        ds = np.sqrt((L_major * np.cos(t)) ** 2 + (L_minor * np.sin(t)) ** 2)
+        return np.sqrt(H * H + x * x) * ds
+
+    return float(si.quad(integrand, 0.0, np.pi / 2, epsabs=0, epsrel=1e-12)[0])
+
+
+def beam_network(
+    Lx: float,
+    Ly: float,
+    pressure,
+    params=None,
+    Fz: float | None = None,
+    R_c: float | None = None,
+) -> BeamNetwork:
+    """Build the network on a c x c grid inside the elliptic patch.
+
+    Parameters
+    ----------
+    Lx, Ly : float
+        Patch radii (4.1), m.
+    pressure : callable (x, y) -> Pa, or ndarray (N,)
+        Normal pressure P_n at the beam centres.
+    params : BeamSpringParams, optional
+        Table 4.2 (default ``load_params("beam_spring")``).
+    Fz : float, optional
+        If given, the beam forces are rescaled so that sum f_z = Fz exactly (N).
+    R_c : float, optional
+        Cross-section radius (for the y boundary force axis); default from the
+        geometry of Sec. 4.2.1.
+
+    Notes
+    -----
+    Beam centres sit at ``(i c, j c)`` (a centred grid, symmetric in x and y).
+    """
+    from singletrack.models.params import load_params
+
+    p = params if params is not None else load_params("beam_spring")
+    c, h = p.c, p.h
+    if not (Lx > 0 and Ly > 0):
+        raise ConfigError(f"Lx={Lx!r}, Ly={Ly!r}: patch radii must be > 0 (m)")
+    if Lx >= p.R_o:
+        raise ConfigError(f"Lx={Lx!r} m must be < R_o={p.R_o} m")
+    nx, ny = int(np.ceil(Lx / c)) + 1, int(np.ceil(Ly / c)) + 1
+    I, J = np.meshgrid(np.arange(-nx, nx + 1), np.arange(-ny, ny + 1), indexing="ij")
+    inside = (I * c / Lx) ** 2 + (J * c / Ly) ** 2 <= 1.0
+    idx = -np.ones(I.shape, int)
+    idx[inside] = np.arange(inside.sum())
+    # order: x slowest then y -> i increases from trailing (x<0) to leading edge
+    centers = np.column_stack([I[inside] * c, J[inside] * c]).astype(float)
+    edges = []
+    boundary = np.zeros(len(centers), bool)
+    off = [(1, 0), (0, 1), (1, 1), (1, -1), (-1, 0), (0, -1), (-1, -1), (-1, 1)]
+    for a, b in zip(*np.nonzero(inside)):
+        k = idx[a, b]
+        for da, db in off:
+            aa, bb = a + da, b + db
+            if 0 <= aa < I.shape[0] and 0 <= bb < I.shape[1] and inside[aa, bb]:
+                if idx[aa, bb] > k:
+                    edges.append((k, idx[aa, bb]))
+            else:
+                boundary[k] = True
+    edges = np.array(edges, int)
+    rest = np.linalg.norm(centers[edges[:, 1]] - centers[edges[:, 0]], axis=1)
+    pn = np.asarray(pressure(centers[:, 0], centers[:, 1]) if callable(pressure) else pressure, float)
+    if pn.shape != (len(centers),):
+        raise ModelError(f"pressure gives shape {pn.shape}; expected ({len(centers)},)")
+    fz = pn * c * c
+    if Fz is not None:
+        fz = fz * (Fz / fz.sum())
+        pn = fz / (c * c)
+    H = float(np.sqrt(p.R_o ** 2 - Lx ** 2))
+    d = p.R_o - H
+    Rc = R_c if R_c is not None else (d * d + Ly * Ly) / (2 * d)
+    H_y = Rc - d
+    I_b = c ** 4 / 12.0
+    return BeamNetwork(centers=centers, boundary=boundary, edges=edges, rest=rest, pn=pn, fz=fz, c=c, h=h,
+                       E=p.E, G=p.G, nu=p.nu, mu=p.mu, Lx=Lx, Ly=Ly, H=H, H_y=H_y,
+                       k_e=2.0 * p.E * h, k_b=3.0 * p.E * I_b / (2 * h) ** 3,
+                       K_x=boundary_integral(Lx, Ly, H), K_y=boundary_integral(Ly, Lx, H_y))
+
+
+def tip_deflection(net: BeamNetwork, Ff) -> np.ndarray:
+    """delta^i of (4.12), shape (N, 2), m.  psi_k = F_fk/(mu F_z) is clipped to [-1, 1]."""
+    Ff = np.asarray(Ff, float).reshape(2)
+    Fz = net.fz.sum()
+    psi = np.clip(Ff / (net.mu * Fz), -1.0, 1.0)
+    L = np.array([net.Lx, net.Ly])
+    mag = 3 * net.mu * Fz / (16 * L) * (2 - net.nu) / net.G * np.sign(psi) * (1 - (1 - np.abs(psi)) ** (2 / 3))
+    ratio = net.pn / net.pn.mean()
+    return ratio[:, None] * mag[None, :]
+
+
+def network_loads(net: BeamNetwork, Ff, bending_sign: Literal["printed", "restoring"] = "printed"
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Loads of Algorithm 1 lines 4-5 for a total friction force F_f (N).
+
+    ``bending_sign="printed"``: f_b = +k_b delta (4.13) with delta along F_f (4.12);
+    the stick interior then carries friction -f_b, opposite F_f.
+    ``"restoring"``: f_b = -k_b delta, the beam's restoring force opposing the
+    friction it balances; every beam then carries friction along F_f (the sign
+    of Fig. 4.16(c)).  Both satisfy sum f_f = F_f through (4.14).
+
+    Returns
+    -------
+    f_b : (N, 2) bending forces (4.13), N
+    f_dP : (N, 2) boundary forces (4.19), N, zero on interior beams
+    delta : (N, 2) tip deflections (4.12), m
+
+    Notes
+    -----
+    (4.19) is a force per unit boundary length.  On the discrete boundary the
+    weights sqrt(H^2 + x_i^2) are normalised over the boundary beams so that
+    ``sum f_dP = F_dP = -F_f - F_b`` (4.14) holds exactly.
+    """
+    Ff = np.asarray(Ff, float).reshape(2)
+    if bending_sign not in ("printed", "restoring"):
+        raise ConfigError(f"bending_sign={bending_sign!r}: accepted 'printed', 'restoring'")
+    delta = tip_deflection(net, Ff)
+    f_b = net.k_b * delta * (1.0 if bending_sign == "printed" else -1.0)
+    F_dP = -Ff - f_b.sum(axis=0)
+    b = net.boundary
+    wx = np.sqrt(net.H ** 2 + net.centers[b, 0] ** 2)
+    wy = np.sqrt(net.H_y ** 2 + net.centers[b, 1] ** 2)
+    f_dP = np.zeros_like(f_b)
+    f_dP[b, 0] = wx / wx.sum() * F_dP[0]
+    f_dP[b, 1] = wy / wy.sum() * F_dP[1]
+    return f_b, f_dP, delta
+
+
+def solve_beam_spring(
+    net: BeamNetwork,
+    Ff,
+    bending: Literal["load", "spring"] = "load",
+    method: Literal["qp", "socp"] = "socp",
+    cone: Literal["box", "pyramid", "disc"] = "disc",
+    n_facets: int = 16,
+    solver: str = "osqp",
+    tol: float = 1e-10,
+    k_e: float | None = None,
+    bending_sign: Literal["printed", "restoring"] = "printed",
+) -> NetworkSolution:
+    """Stick-slip state of the network at total friction force F_f (N), shape (2,).
+
+    Solves the convex program of :func:`solve_network` with the loads of
+    (4.12)-(4.19).  ``f`` is the friction force f_f of (4.9).  Default: the exact
+    disc (SOCP, Clarabel); ``method="qp"`` with ``cone="box"|"pyramid"`` uses
+    qpsolvers (OSQP) on the polygonal law.
+    """
+    f_b, f_dP, delta = network_loads(net, Ff, bending_sign)
+    g = f_b + f_dP if bending == "load" else f_b + f_dP  # spring: f_b is k_b x base offset
+    if bending not in ("load", "spring"):
+        raise ConfigError(f"bending={bending!r}: accepted 'load', 'spring'")
+    return solve_network(net.stiffness(bending, k_e=k_e), g, net.fz, net.mu, method=method, cone=cone,
+                         solver=solver, n_facets=n_facets, tol=tol)
+
+
+@dataclass(frozen=True)
+class Algorithm1Options:
+    """Options of Algorithm 1.
+
+    Attributes
+    ----------
+    dF : float
+        Load increment |Delta F_f| of line 3, N.
+    eta : float
+        Updating factor of line 19, in (0, 1). 0.5 is a plain Gauss-Seidel step
+        (the diagonal stiffness of an interior beam is 4 k_e = 8 E h).
+    E_thresh : float
+        Stopping threshold on max ||Delta u|| of line 7, m.
+    springs : {"nonlinear", "linear"}
+        (4.11) as printed, or its small-displacement (axial) linearisation.
+    max_sweeps : int
+        Guard on the inner loop of lines 7-23.
+    """
+
+    dF: float = 1.0
+    eta: float = 0.5
+    E_thresh: float = 1e-10
+    springs: Literal["nonlinear", "linear"] = "linear"
+    max_sweeps: int = 200000
+
+    def __post_init__(self):
+        if not (0 < self.eta < 1):
+            raise ConfigError(f"eta={self.eta!r}: accepted 0 < eta < 1")
+        if not (self.dF > 0):
+            raise ConfigError(f"dF={self.dF!r}: accepted dF > 0 (N)")
+        if not (self.E_thresh > 0):
+            raise ConfigError(f"E_thresh={self.E_thresh!r}: accepted > 0 (m)")
+        if self.springs not in ("nonlinear", "linear"):
+            raise ConfigError(f"springs={self.springs!r}: accepted 'nonlinear', 'linear'")
+
+
+@dataclass(frozen=True)
+class Algorithm1Result:
+    """Snapshots of Algorithm 1 at the requested total forces.
+
+    Attributes
+    ----------
+    Ff : ndarray, shape (K, 2)
+        Total friction force of each snapshot, N.
+    w : ndarray, shape (K, N, 2)
+        Tip displacement u - u_0, m.
+    f : ndarray, shape (K, N, 2)
+        Friction force f_f, N (sign of (4.9): f_f = -(f_e + f_b + s f_dP)).
+    stick : ndarray of bool, shape (K, N)
+        A(i) = 1.
+    sweeps : ndarray of int, shape (K,)
+        Inner sweeps (lines 7-23) spent up to each snapshot.
+    status : list of ContactStatus
+    wall_time : float
+    """
+
+    Ff: np.ndarray
+    w: np.ndarray
+    f: np.ndarray
+    stick: np.ndarray
+    sweeps: np.ndarray
+    status: list
+    wall_time: float
+
+
+def algorithm1(net: BeamNetwork, targets, direction=(1.0, 0.0), options: Algorithm1Options | None = None
+               ) -> Algorithm1Result:
+    """Algorithm 1 of Sec. 4.3.3, the reference iterative method.
+
+    The total force is ramped along ``direction`` in steps ``options.dF`` and the
+    state is recorded when it reaches each |F_f| in ``targets`` (N, ascending; the
+    last step is shortened to land exactly on a target).
+
+    Faithful to the printed algorithm except where it is inconsistent (see the
+    module ERRATA): line 19 is taken with the sign of (4.9),
+    f_f = -mu f_z r/||r||, r = f_e + f_b + s f_dP (the printed +sign would break
+    sum f_f = F_f); "go to Line 9" on line 16 continues the sweep with the next
+    beam.  Spring forces are cached and updated when a beam moves, which gives
+    the same sequence of states as recomputing them (line 10).
+    """
+    opt = options if options is not None else Algorithm1Options()
+    t0 = time.perf_counter()
+    targets = np.sort(np.atleast_1d(np.asarray(targets, float)))
+    if np.any(targets <= 0):
+        raise ConfigError("targets must be > 0 (N)")
+    dvec = np.asarray(direction, float)
+    dvec = dvec / np.linalg.norm(dvec)
+    n = net.n
+    ke = net.k_e
+    nbr = [[] for _ in range(n)]
+    for (i, j), L0 in zip(net.edges, net.rest):
+        nbr[i].append((j, L0))
+        nbr[j].append((i, L0))
+    X0 = net.centers.copy()
+    U = X0.copy()  # current positions u^i
+    glim = net.mu * net.fz
+    A = np.ones(n, bool)
+    boundary = net.boundary
+    lin = opt.springs == "linear"
+    E_dir = {}
+    for i in range(n):
+        for j, L0 in nbr[i]:
+            d0 = X0[j] - X0[i]
+            E_dir[(i, j)] = d0 / L0
+
+    def fe_of(i):
+        acc0 = 0.0
+        acc1 = 0.0
+        ui0, ui1 = U[i, 0], U[i, 1]
+        for j, L0 in nbr[i]:
+            d0 = U[j, 0] - ui0
+            d1 = U[j, 1] - ui1
+            if lin:
+                e = E_dir[(i, j)]
+                w0 = d0 - (X0[j, 0] - X0[i, 0])
+                w1 = d1 - (X0[j, 1] - X0[i, 1])
+                pr = e[0] * w0 + e[1] * w1
+                acc0 += pr * e[0]
+                acc1 += pr * e[1]
+            else:
+                L = (d0 * d0 + d1 * d1) ** 0.5
+                s = 1.0 - L0 / L
+                acc0 += d0 * s
+                acc1 += d1 * s
+        return ke * acc0, ke * acc1
+
+    out_w, out_f, out_A, out_sw, out_status, out_F = [], [], [], [], [], []
+    F = 0.0
+    sweeps = 0
+    k_target = 0
+    f_f = np.zeros((n, 2))
+    step_gain = opt.eta / (4.0 * net.E * net.h)
+    while k_target < len(targets):
+        F = min(F + opt.dF, targets[k_target])  # line 3
+        if A.sum() == 0:
+            break
+        f_b, f_dP, _ = network_loads(net, F * dvec)  # lines 4-5
+        load = f_b + f_dP
+        err = 1.0
+        while err > opt.E_thresh:  # line 7
+            err = 0.0
+            sweeps += 1
+            if sweeps > opt.max_sweeps:
+                break
+            for i in range(n):  # line 9
+                fe0, fe1 = fe_of(i)  # line 10
+                r0 = fe0 + load[i, 0]
+                r1 = fe1 + load[i, 1]
+                rn = (r0 * r0 + r1 * r1) ** 0.5
+                if A[i]:
+                    if rn < glim[i]:  # line 13
+                        f_f[i, 0], f_f[i, 1] = -r0, -r1  # line 14
+                        continue
+                    A[i] = False  # line 16
+                    continue
+                # line 19, with the sign of (4.9)
+                sc = glim[i] / rn if rn > 0 else 0.0
+                f_f[i, 0], f_f[i, 1] = -sc * r0, -sc * r1
+                du0 = step_gain * (r0 - sc * r0)
+                du1 = step_gain * (r1 - sc * r1)
+                U[i, 0] += du0
+                U[i, 1] += du1
+                err = max(err, (du0 * du0 + du1 * du1) ** 0.5)
+            if A.sum() == 0:
+                break
+        if sweeps > opt.max_sweeps:
+            status = ContactStatus.MAX_ITER
+        elif A.sum() == 0:
+            status = ContactStatus.FULL_SLIP
+        else:
+            status = ContactStatus.OPTIMAL
+        if F >= targets[k_target] - 1e-12:
+            out_F.append(F * dvec)
+            out_w.append(U - X0)
+            out_f.append(f_f.copy())
+            out_A.append(A.copy())
+            out_sw.append(sweeps)
+            out_status.append(status)
+            k_target += 1
+        if status is not ContactStatus.OPTIMAL:
+            while k_target < len(targets):
+                out_F.append(targets[k_target] * dvec)
+                out_w.append(U - X0)
+                out_f.append(f_f.copy())
+                out_A.append(A.copy())
+                out_sw.append(sweeps)
+                out_status.append(status)
+                k_target += 1
+    return Algorithm1Result(np.array(out_F), np.array(out_w), np.array(out_f), np.array(out_A),
+                            np.array(out_sw), out_status, time.perf_counter() - t0)
