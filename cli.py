@@ -6,6 +6,7 @@ simulate     steer-step entry into a steady turn of the Ch.2 motorcycle (the dem
 closed-loop  the Ch.2 scenarios with the EIC and velocity-field controllers
 topp         time-optimal speed profile along a path (reachability, SOCP, toppra)
 contact      Ch.4 tire-road contact: stick-slip maps and stresses
+doa          domains of attraction of the balance controllers (analytic, sampling, SOS, reachability)
 params     print a parameter set with units and sources
 whipple    eigenvalues and critical speeds of the Meijaard 2007 benchmark bicycle
 
@@ -120,6 +121,15 @@ def build_parser() -> argparse.ArgumentParser:
     ct.add_argument("--bending-sign", dest="bending_sign", choices=["printed", "restoring"], default="printed",
                     help="sign of the bending force (4.12): as printed, or restoring (docs/errata.md)")
     ct.add_argument("--out", type=Path, default=Path("results") / "contact", metavar="DIR")
+
+    doa = sub.add_parser("doa", help="domain of attraction of a balance controller (Ch.3) or reversed Van der Pol",
+                         description="Region estimates: analytic (3.11), sampling, SOS certificate, reachability; "
+                                     "writes region.json and region.png.")
+    doa.add_argument("--system", choices=["stationary-bicycle", "van-der-pol"], required=True)
+    doa.add_argument("--method", choices=["analytic", "sampling", "sos", "reachability"], default="sampling")
+    doa.add_argument("--K", type=_positive("--K"), default=20.0, help="SMC gain of (3.9)")
+    doa.add_argument("--lam", type=_positive("--lam"), default=1.0, help="SMC surface slope of (3.9)")
+    doa.add_argument("--out", type=Path, default=Path("results") / "doa", metavar="DIR")
 
     par = sub.add_parser("params", help="print a parameter set with units and sources")
     par.add_argument("name", help="motorcycle, coupled_tire, bikebot, psecr, beam_spring, rider_sensing, rider_bicycle")
@@ -259,10 +269,11 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     from singletrack.analysis.contact_report import contact_cli
+    from singletrack.analysis.doa_report import doa_cli
     from singletrack.analysis.topp_report import topp_cli
 
     handlers = {"simulate": _simulate, "closed-loop": _closed_loop, "params": _params, "whipple": _whipple,
-                "topp": topp_cli, "contact": contact_cli}
+                "topp": topp_cli, "contact": contact_cli, "doa": doa_cli}
     try:
         return handlers[args.command](args)
     except SingletrackError as exc:

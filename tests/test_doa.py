@@ -1,0 +1,123 @@
+"""DOA toolkit against the time-reversed Van der Pol limit cycle and the SMC strip (3.11)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from singletrack.analysis.doa import (estimate_region, simulate_batch, smc_closed_loop, van_der_pol,
+                                      van_der_pol_true_area)
+from singletrack.errors import ConfigError, ModelError
+
+
+@pytest.fixture(scope="module")
+def vdp_true():
+    return van_der_pol_true_area()
+
+
+@pytest.fixture(scope="module")
+def vdp_sampled():
+    # |x| <= 0.05 lies deep inside the certified quadratic region, so reaching it proves convergence;
+    # the linearization decays as exp(-t/2): 2.5 -> 0.05 takes 7.8 s < 12 s
+    return estimate_region(van_der_pol(), "sampling", n=160 * 160, t_final=12.0, dt=0.02, tol=0.05)
+
+
+def test_vdp_true_area_independent_of_sampling(vdp_true, vdp_sampled):
+    # shoelace over the forward limit cycle vs the fraction of converging grid points
+    assert vdp_sampled.area == pytest.approx(vdp_true, rel=0.02)  # acceptance: within 2 %
+    lo, hi = vdp_sampled.statistics["area_ci95"]
+    assert lo <= vdp_true <= hi  # the Wilson 95 % interval covers the true area
+
+
+def test_vdp_sos_quadratic_certified_and_inside_sampled(vdp_true, vdp_sampled):
+    r = estimate_region(van_der_pol(), "sos", degree=2)
+    assert r.certified
+    assert 0.40 < r.area / vdp_true < 0.55  # the issue's reference: quadratic level set ~ 47 %
+    g = np.linspace(-3, 3, 121)
+    P = np.array([(a, b) for a in g for b in g])
+    inside = r.contains(P)
+    # a certified point that does not converge in simulation would be a bug
+    XT = simulate_batch(van_der_pol(), P[inside], 12.0, 0.02)
+    assert np.all(np.max(np.abs(XT), axis=1) < 0.05)  # same criterion as the sampled fixture
+
+
+@pytest.mark.slow
+def test_vdp_sos_degree4_certifies_75_percent(vdp_true):
+    # acceptance: degree-4 V certifies >= 75 % of the true area (bench/doa.py runs this, ~45 s)
+    r = estimate_region(van_der_pol(), "sos", degree=4)
+    assert r.certified
+    assert r.area >= 0.75 * vdp_true
+    g = np.linspace(-3, 3, 121)
+    P = np.array([(a, b) for a in g for b in g])
+    XT = simulate_batch(van_der_pol(), P[r.contains(P)], 12.0, 0.02)
+    assert np.all(np.max(np.abs(XT), axis=1) < 0.05)  # certified points converge
+
+
+def test_sos_certificate_check_rejects_a_false_claim():
+    # x^4 - x^2 y^2 ... : the Motzkin-free simple case p = x1^2 - x2^2 is not PSD: the check must fail
+    from singletrack.analysis.doa import _check_gram, _monomials
+    z = _monomials(2, 1, 1)
+    pairs = {}
+    for i in range(2):
+        for j in range(2):
+            pairs.setdefault(tuple(a + b for a, b in zip(z[i], z[j])), []).append((i, j))
+    p = {(2, 0): 1.0, (0, 2): -1.0}
+    assert not _check_gram(p, np.diag([-1.0, 1.0]), z, pairs)["passed"]
+    assert _check_gram({(2, 0): 1.0, (0, 2): 2.0}, np.diag([2.0, 1.0]), z, pairs)["passed"]
+
+
+def test_sos_refuses_non_polynomial_system():
+    with pytest.raises(ModelError, match="not polynomial"):
+        estimate_region(smc_closed_loop(), "sos")
+
+
+def test_bad_options():
+    with pytest.raises(ConfigError, match="method"):
+        estimate_region(van_der_pol(), "monte-carlo")
+    with pytest.raises(ConfigError, match="unknown options"):
+        estimate_region(van_der_pol(), "sampling", horizon=3)
+    with pytest.raises(ConfigError):
+        estimate_region(van_der_pol(), "analytic")
+
+
+def test_smc_strip_versus_sampled_doa():
+    cl = smc_closed_loop(K=20, lam=1.0, form="simplified", box=(math.radians(3), 0.1))
+    strip = estimate_region(cl, "analytic", n_grid=81)
+    g = np.linspace(-math.radians(3), math.radians(3), 81)
+    h = np.linspace(-0.1, 0.1, 81)
+    P = np.array([(a, b) for a in g for b in h])
+    in_strip = strip.contains(P)
+    XT = simulate_batch(cl, P[in_strip], 8.0, 2e-3)
+    conv = np.max(np.abs(XT), axis=1) < 1e-4
+    phi = P[in_strip, 0]
+    # where the designed motion (3.10) stays unsaturated (near the origin) the strip is in the DOA
+    assert np.all(conv[np.abs(phi) < math.radians(0.3)])
+    # far along the strip it is not: the strip is not invariant under (3.10)
+    assert not np.all(conv)
+
+
+def _saturated_equilibrium():
+    """phi_e with f1(phi) + f2(phi) (-pi/3) = 0 on (3.8): beyond it at rest no admissible steer can recover."""
+    from scipy.optimize import brentq
+
+    from singletrack.models.stationary_bicycle import stationary_bicycle
+    m = stationary_bicycle(form="simplified")
+    return brentq(lambda p: m.rhs([p, 0.0], [-math.pi / 3])[1], 1e-6, 0.2)
+
+
+def test_maximal_region_at_zero_rate_is_the_saturated_equilibrium():
+    phi_e = _saturated_equilibrium()
+    cl = smc_closed_loop(box=(math.radians(3), 0.1))
+    r = estimate_region(cl, "reachability", n_rays=2, bisections=12)
+    # bisection on [0, 3 deg] with 12 halvings resolves 7e-4 deg; horizon 8 s >> 1/sqrt(a) = 0.27 s
+    assert abs(r.boundary[0, 0] - phi_e) < math.radians(2e-3)
+    assert abs(r.boundary[1, 0] + phi_e) < math.radians(2e-3)
+
+
+def test_smc_doa_at_zero_rate_reaches_the_maximal_bound():
+    phi_e = _saturated_equilibrium()
+    cl = smc_closed_loop(K=20, lam=1.0, box=(math.radians(3), 0.1))
+    X0 = np.array([[0.99 * phi_e, 0.0], [1.01 * phi_e, 0.0]])
+    XT = simulate_batch(cl, X0, 10.0, 1e-3)
+    conv = np.max(np.abs(XT), axis=1) < 1e-4
+    assert conv[0] and not conv[1]  # 1 % either side of the analytic bound
