@@ -6,6 +6,7 @@ simulate     steer-step entry into a steady turn of the Ch.2 motorcycle (the dem
 closed-loop  the Ch.2 scenarios with the EIC and velocity-field controllers
 topp         time-optimal speed profile along a path (reachability, SOCP, toppra)
 contact      Ch.4 tire-road contact: stick-slip maps and stresses
+maneuver     minimum-time maneuver OCPs (direct collocation)
 doa          domains of attraction of the balance controllers (analytic, sampling, SOS, reachability)
 params     print a parameter set with units and sources
 whipple    eigenvalues and critical speeds of the Meijaard 2007 benchmark bicycle
@@ -106,7 +107,13 @@ def build_parser() -> argparse.ArgumentParser:
     cl.add_argument("--out", type=Path, default=None, metavar="DIR",
                     help="output folder (default: results/closed-loop/SCENARIO)")
 
+    from singletrack.analysis.maneuver_report import add_maneuver_arguments
     from singletrack.analysis.topp_report import add_topp_arguments
+
+    mn = sub.add_parser("maneuver", help="minimum-time maneuver OCP of the Ch.2 motorcycle",
+                        description="Direct-collocation minimum-time maneuvers; writes solution.nc, figures and "
+                                    "result.json. Exit status 0 when the OCP solved, 1 otherwise.")
+    add_maneuver_arguments(mn)
 
     tp = sub.add_parser("topp", help="time-optimal speed profile along a path (TOPP)",
                         description="Fastest speed profile under friction-ellipse, lean, load-transfer, speed and "
@@ -270,10 +277,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     from singletrack.analysis.contact_report import contact_cli
     from singletrack.analysis.doa_report import doa_cli
+    from singletrack.analysis.maneuver_report import maneuver_cli
     from singletrack.analysis.topp_report import topp_cli
 
     handlers = {"simulate": _simulate, "closed-loop": _closed_loop, "params": _params, "whipple": _whipple,
-                "topp": topp_cli, "contact": contact_cli, "doa": doa_cli}
+                "topp": topp_cli, "contact": contact_cli, "doa": doa_cli,
+                "maneuver": maneuver_cli}
     try:
         return handlers[args.command](args)
     except SingletrackError as exc:

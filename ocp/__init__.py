@@ -1,0 +1,19 @@
+"""Optimal control: paths, direct transcription, the OCP builder and its result, maneuvers, TOPP.
+
+OCP, InitialGuess, solver_available
+    The direct-transcription builder (`singletrack.ocp.ocp`).
+OCPResult, Status
+    Its result (`singletrack.ocp.result`).
+TranscriptionOptions
+    Radau collocation, Hermite-Simpson, multiple shooting (`singletrack.ocp.transcription`).
+TOPPProblem, solve_topp
+    Time-optimal path parameterization (`singletrack.ocp.topp`).
+"""
+
+from singletrack.ocp.ocp import OCP, InitialGuess, solver_available
+from singletrack.ocp.result import OCPResult, Status
+from singletrack.ocp.topp import TOPPProblem, solve_topp
+from singletrack.ocp.transcription import TranscriptionOptions
+
+__all__ = ["OCP", "InitialGuess", "solver_available", "OCPResult", "Status", "TranscriptionOptions",
+           "TOPPProblem", "solve_topp"]

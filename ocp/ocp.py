@@ -1,0 +1,595 @@
+"""`OCP`: one builder for direct transcription of an optimal control problem on a `Model`.
+
+Problem (fixed or free final time T, uniform mesh of N intervals, control
+held constant on each interval)::
+
+    min  phi(x(0), x(T), T) + int_0^T L(x, u, p) dt
+    s.t. xdot = f(x, u, p)                                  (the Model)
+         x_lo <= x <= x_hi,  u_lo <= u <= u_hi              (Model bounds, overridable)
+         g_lo <= g(x, u, p) <= g_hi   at every node and collocation point
+         b_lo <= b(x(0), x(T), T) <= b_hi                   (boundary, periodic)
+         T_lo <= T <= T_hi                                  (free final time)
+
+Free final time is handled by time scaling: every interval has length
+``h = T / N`` and T is a decision variable.
+
+NLP layout (stage-wise, for FATROP and HPIPM structure detection).  Stage k
+holds ``[x_k, T_k, c_k | u_k, z_k]``: the states, a copy of T (free time;
+``T_{k+1} = T_k``), a copy of ``x_0`` when a boundary condition couples
+``x(0)`` and ``x(T)`` (``c_{k+1} = c_k``, so a periodic condition is local to
+the last stage), then the controls and the scheme's helper variables.  The
+constraints of stage k are the gap-closing ``x_{k+1} - x_end(x_k, u_k, z_k) = 0``
+first, then the collocation residuals, the path constraints and (stage 0 /
+stage N) the boundary conditions.  Variables are scaled, ``x = x_scale *
+x_tilde``; defects are divided by ``x_scale``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import casadi as ca
+import numpy as np
+
+from singletrack.errors import ConfigError
+from singletrack.models.core import Model
+from singletrack.ocp.result import OCPResult, Status, status_from_stats
+from singletrack.ocp.transcription import TranscriptionOptions, build_interval
+
+__all__ = ["OCP", "InitialGuess", "SOLVERS", "solver_available"]
+
+SolverName = Literal["ipopt", "fatrop", "sqpmethod"]
+SOLVERS = ("ipopt", "fatrop", "sqpmethod")
+# FATROP silently ignores option names it does not know; these are the ones of its IP algorithm (fatrop 0.0.x)
+_FATROP_OPTIONS = frozenset({
+    "tol", "acceptable_tol", "acceptable_iter", "max_iter", "print_level", "mu_init", "kappa_eps",
+    "bound_push", "bound_frac", "warm_start_init_point", "warm_start_mult_bound_push", "accept_every_trial_step",
+    "iterative_refinement", "linsol_iterative_refinement", "linsol_perturbed_mode", "lammax", "kappa_sigma",
+    "theta_min", "recalc_y", "recalc_y_feas_tol", "max_watchdog_steps", "delta_c_stripe", "kappa_d",
+})
+
+
+def solver_available(solver: str, qpsol: str | None = None) -> bool:
+    """True when this CasADi build has the nlpsol plugin ``solver`` (and the conic ``qpsol``)."""
+    ok = solver in SOLVERS and ca.has_nlpsol(solver)
+    if ok and qpsol is not None:
+        ok = ca.has_conic(qpsol)
+    return ok
+
+
+@dataclass(frozen=True)
+class InitialGuess:
+    """A trajectory to start the solver from, interpolated onto the mesh.
+
+    Attributes
+    ----------
+    t : numpy.ndarray, shape (M,)
+        Increasing times (any origin); mapped linearly onto [0, T].
+    x : numpy.ndarray, shape (M, n_x)
+    u : numpy.ndarray, shape (M, n_u) or (M-1, n_u)
+    final_time : float or None
+        Guess of T (default ``t[-1] - t[0]``).
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    final_time: float | None = None
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.t, dtype=float)
+        if t.ndim != 1 or t.size < 2 or np.any(np.diff(t) <= 0):
+            raise ConfigError(f"InitialGuess.t: shape {t.shape}; accepted: strictly increasing, >= 2 points")
+        x, u = np.atleast_2d(np.asarray(self.x, dtype=float)), np.atleast_2d(np.asarray(self.u, dtype=float))
+        if x.shape[0] != t.size:
+            raise ConfigError(f"InitialGuess.x has {x.shape[0]} rows for {t.size} times")
+        if u.shape[0] not in (t.size, t.size - 1):
+            raise ConfigError(f"InitialGuess.u has {u.shape[0]} rows; accepted: {t.size} or {t.size - 1}")
+        object.__setattr__(self, "t", t)
+        object.__setattr__(self, "x", x)
+        object.__setattr__(self, "u", u)
+
+    def at(self, frac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """States (len(frac), n_x) and controls (len(frac), n_u) at fractions of the horizon."""
+        tt = self.t[0] + np.asarray(frac) * (self.t[-1] - self.t[0])
+        xs = np.column_stack([np.interp(tt, self.t, self.x[:, i]) for i in range(self.x.shape[1])])
+        tu = self.t if self.u.shape[0] == self.t.size else self.t[:-1]
+        us = np.column_stack([np.interp(tt, tu, self.u[:, i]) for i in range(self.u.shape[1])]) \
+            if self.u.shape[1] else np.zeros((len(tt), 0))
+        return xs, us
+
+
+@dataclass(frozen=True)
+class _Constraint:
+    fun: ca.Function
+    lower: np.ndarray
+    upper: np.ndarray
+    scale: np.ndarray
+    name: str
+
+
+def _vec(value, n: int, label: str) -> np.ndarray:
+    arr = np.broadcast_to(np.asarray(value, dtype=float).reshape(-1) if np.ndim(value) else float(value), (n,))
+    return np.array(arr, dtype=float)
+
+
+class OCP:
+    """Direct-transcription builder for an optimal control problem on a `Model`.
+
+    Parameters
+    ----------
+    model : Model
+    N : int
+        Mesh intervals (>= 1).
+    final_time : float or None
+        Fixed horizon T, s; None for a free final time.
+    final_time_bounds : (float, float)
+        Bounds of a free T, s.
+    final_time_guess : float or None
+        Initial guess of a free T (default: geometric mean of finite bounds, else 1).
+    transcription : TranscriptionOptions, optional
+        Radau collocation of degree 3 by default.
+    p : array_like, shape (n_p,), optional
+        Model parameters (default ``model.p_default``).
+    x_scale, u_scale : mapping name -> float, optional
+        Typical magnitudes; variables are scaled by them (default 1).
+
+    Examples
+    --------
+    >>> ocp = OCP(model, N=50, final_time=None, final_time_bounds=(0.1, 10.0))  # doctest: +SKIP
+    >>> ocp.fix_initial(q=0.0, v=0.0); ocp.fix_final(q=1.0, v=0.0)              # doctest: +SKIP
+    >>> ocp.minimize_final_time(); res = ocp.solve()                            # doctest: +SKIP
+    """
+
+    def __init__(self, model: Model, N: int, *, final_time: float | None = None,
+                 final_time_bounds: tuple[float, float] = (1e-3, 1e3), final_time_guess: float | None = None,
+                 transcription: TranscriptionOptions | None = None, p=None,
+                 x_scale: Mapping[str, float] | None = None, u_scale: Mapping[str, float] | None = None) -> None:
+        if not isinstance(model, Model):
+            raise ConfigError(f"OCP: model must be a Model, got {type(model).__name__}")
+        if int(N) != N or N < 1:
+            raise ConfigError(f"OCP: N = {N!r}; accepted: integer >= 1")
+        self.model = model
+        self.N = int(N)
+        self.transcription = transcription or TranscriptionOptions()
+        if not isinstance(self.transcription, TranscriptionOptions):
+            raise ConfigError(f"OCP: transcription must be TranscriptionOptions, got {type(self.transcription).__name__}")
+        self.free_time = final_time is None
+        if not self.free_time and not (final_time > 0 and math.isfinite(final_time)):
+            raise ConfigError(f"OCP: final_time = {final_time!r}; accepted: finite > 0 or None (free)")
+        lo, hi = (float(v) for v in final_time_bounds)
+        if not (0 < lo <= hi):
+            raise ConfigError(f"OCP: final_time_bounds = {final_time_bounds!r}; accepted: 0 < lower <= upper")
+        self.final_time = final_time
+        self.T_bounds = (lo, hi)
+        if final_time_guess is None:
+            final_time_guess = math.sqrt(lo * hi) if math.isfinite(hi) else max(1.0, lo)
+        self.T_guess = float(final_time if final_time is not None else final_time_guess)
+        self.p = np.asarray(model.p_default if p is None else p, dtype=float).reshape(-1)
+        if self.p.size != model.np:
+            raise ConfigError(f"OCP: p has {self.p.size} entries; accepted: {model.np}")
+        self.x_lo, self.x_hi = model.x.lower.copy(), model.x.upper.copy()
+        self.u_lo, self.u_hi = model.u.lower.copy(), model.u.upper.copy()
+        self.x0_lo, self.x0_hi = self.x_lo.copy(), self.x_hi.copy()
+        self.xf_lo, self.xf_hi = self.x_lo.copy(), self.x_hi.copy()
+        self.x_scale = self._scale(x_scale, model.x)
+        self.u_scale = self._scale(u_scale, model.u)
+        self._path: list[_Constraint] = []
+        self._boundary: list[_Constraint] = []
+        self._lagrange: ca.Function | None = None
+        self._mayer: ca.Function | None = None
+
+    # ------------------------------------------------------------------ problem definition
+    @staticmethod
+    def _scale(values, vs) -> np.ndarray:
+        s = np.ones(len(vs))
+        for k, v in dict(values or {}).items():
+            if not (float(v) > 0 and math.isfinite(float(v))):
+                raise ConfigError(f"OCP: scale of {k!r} = {v!r}; accepted: finite > 0")
+            s[vs.index(k)] = float(v)
+        return s
+
+    def set_state_bounds(self, **bounds: tuple[float, float]) -> None:
+        """Bounds ``name=(lower, upper)`` on states over the whole horizon (replacing the Model's)."""
+        for k, (lo, hi) in bounds.items():
+            i = self.model.x.index(k)
+            if not lo <= hi:
+                raise ConfigError(f"set_state_bounds: {k} = ({lo}, {hi}); accepted: lower <= upper")
+            self.x_lo[i], self.x_hi[i] = lo, hi
+            self.x0_lo[i], self.x0_hi[i] = max(self.x0_lo[i], lo), min(self.x0_hi[i], hi)
+            self.xf_lo[i], self.xf_hi[i] = max(self.xf_lo[i], lo), min(self.xf_hi[i], hi)
+
+    def set_control_bounds(self, **bounds: tuple[float, float]) -> None:
+        """Bounds ``name=(lower, upper)`` on controls (replacing the Model's)."""
+        for k, (lo, hi) in bounds.items():
+            i = self.model.u.index(k)
+            if not lo <= hi:
+                raise ConfigError(f"set_control_bounds: {k} = ({lo}, {hi}); accepted: lower <= upper")
+            self.u_lo[i], self.u_hi[i] = lo, hi
+
+    def fix_initial(self, **values: float) -> None:
+        """Fix initial states by name, ``x_i(0) = value``."""
+        for k, v in values.items():
+            i = self.model.x.index(k)
+            self.x0_lo[i] = self.x0_hi[i] = float(v)
+
+    def fix_final(self, **values: float) -> None:
+        """Fix final states by name, ``x_i(T) = value``."""
+        for k, v in values.items():
+            i = self.model.x.index(k)
+            self.xf_lo[i] = self.xf_hi[i] = float(v)
+
+    def _sym_fun(self, name: str, fun: Callable, args: Sequence[tuple[str, int]]) -> ca.Function:
+        syms = [ca.SX.sym(a, n) for a, n in args]
+        expr = fun(*syms)
+        if isinstance(expr, (list, tuple)):
+            expr = ca.vertcat(*expr)
+        expr = ca.SX(expr) if not isinstance(expr, ca.SX) else expr
+        return ca.Function(name, syms, [ca.vec(expr)], [a for a, _ in args], ["out"])
+
+    def add_path_constraint(self, fun: Callable, lower, upper, *, scale=1.0, name: str = "path") -> None:
+        """Impose ``lower <= fun(x, u, p) <= upper`` at every node and collocation point.
+
+        ``fun`` receives CasADi SX vectors ``x`` (n_x), ``u`` (n_u), ``p`` (n_p)
+        and returns an expression of shape (m,) or (m, 1); ``scale`` (m,)
+        divides the constraint for conditioning.
+        """
+        f = self._sym_fun(name, fun, [("x", self.model.nx), ("u", self.model.nu), ("p", self.model.np)])
+        m = f.size1_out(0)
+        lo, hi = _vec(lower, m, "lower"), _vec(upper, m, "upper")
+        if np.any(lo > hi):
+            raise ConfigError(f"add_path_constraint {name!r}: lower {lo} exceeds upper {hi}")
+        self._path.append(_Constraint(f, lo, hi, _vec(scale, m, "scale"), name))
+
+    def add_boundary_constraint(self, fun: Callable, lower, upper, *, scale=1.0, name: str = "boundary") -> None:
+        """Impose ``lower <= fun(x0, xT, T) <= upper`` (x0, xT of shape (n_x,), T scalar)."""
+        f = self._sym_fun(name, fun, [("x0", self.model.nx), ("xT", self.model.nx), ("T", 1)])
+        m = f.size1_out(0)
+        lo, hi = _vec(lower, m, "lower"), _vec(upper, m, "upper")
+        if np.any(lo > hi):
+            raise ConfigError(f"add_boundary_constraint {name!r}: lower {lo} exceeds upper {hi}")
+        self._boundary.append(_Constraint(f, lo, hi, _vec(scale, m, "scale"), name))
+
+    def periodic(self, *names: str, offsets: Mapping[str, float] | None = None) -> None:
+        """Periodic conditions ``x_i(T) = x_i(0) + offset_i`` for the named states (all when none given)."""
+        names = names or self.model.state_names
+        idx = [self.model.x.index(n) for n in names]
+        off = np.array([float(dict(offsets or {}).get(n, 0.0)) for n in names])
+        sc = self.x_scale[idx]
+        self.add_boundary_constraint(lambda x0, xT, T: (xT[idx] - x0[idx] - off) / sc, 0.0, 0.0, name="periodic")
+
+    def set_lagrange(self, fun: Callable) -> None:
+        """Lagrange integrand ``L(x, u, p)`` (scalar)."""
+        self._lagrange = self._sym_fun("lagrange", fun, [("x", self.model.nx), ("u", self.model.nu),
+                                                         ("p", self.model.np)])
+
+    def set_mayer(self, fun: Callable) -> None:
+        """Mayer term ``phi(x0, xT, T)`` (scalar)."""
+        self._mayer = self._sym_fun("mayer", fun, [("x0", self.model.nx), ("xT", self.model.nx), ("T", 1)])
+
+    def minimize_final_time(self, weight: float = 1.0) -> None:
+        """Mayer cost ``weight * T`` (free final time)."""
+        if not self.free_time:
+            raise ConfigError("minimize_final_time: the OCP has a fixed final_time; pass final_time=None")
+        self.set_mayer(lambda x0, xT, T: weight * T)
+
+    # ------------------------------------------------------------------ NLP
+    def _couples(self) -> bool:
+        for c in self._boundary:
+            x0, xT = ca.SX.sym("a", self.model.nx), ca.SX.sym("b", self.model.nx)
+            e = c.fun(x0, xT, ca.SX.sym("T"))
+            if ca.depends_on(e, x0) and ca.depends_on(e, xT):
+                return True
+        if self._mayer is not None:
+            x0 = ca.SX.sym("a", self.model.nx)
+            if ca.depends_on(self._mayer(x0, ca.SX.sym("b", self.model.nx), ca.SX.sym("T")), x0):
+                return True
+        return False
+
+    def _build(self):
+        """Assemble the stage-wise NLP; returns a dict of pieces."""
+        md, N, nx, nu = self.model, self.N, self.model.nx, self.model.nu
+        scheme = build_interval(self.transcription, md.f, self._lagrange, self.x_scale)
+        nz = scheme.n_helper
+        nT = 1 if self.free_time else 0
+        couple = bool(self._boundary or self._mayer) and self._couples()
+        nc = nx if couple else 0
+        nxs = nx + nT + nc  # stage state size
+        P = ca.DM(self.p)
+        sx = np.concatenate([self.x_scale, np.ones(nT), self.x_scale[:nc]])
+        zscale = np.tile(self.x_scale, nz // nx) if nz else np.zeros(0)
+        w, lbw, ubw, wscale, kinds = [], [], [], [], []
+        g, lbg, ubg = [], [], []
+        nx_list, nu_list, ng_list = [], [], []
+        Xs, Us, Zs, Ts, Cs = [], [], [], [], []
+
+        def new(name, n, lo, hi, scale, kind):
+            v = ca.MX.sym(name, n)
+            w.append(v)
+            lbw.append(np.asarray(lo, float) / scale)
+            ubw.append(np.asarray(hi, float) / scale)
+            wscale.append(scale)
+            kinds.append((kind, n))
+            return v * ca.DM(scale) if n else v
+
+        T_lo, T_hi = (self.T_bounds if self.free_time else (self.final_time, self.final_time))
+        for k in range(N + 1):
+            if k == 0:
+                xl, xh = self.x0_lo, self.x0_hi
+            elif k == N:
+                xl, xh = self.xf_lo, self.xf_hi
+            else:
+                xl, xh = self.x_lo, self.x_hi
+            lo = np.concatenate([xl, [T_lo] * nT, [-np.inf] * nc])
+            hi = np.concatenate([xh, [T_hi] * nT, [np.inf] * nc])
+            S = new(f"S{k}", nxs, lo, hi, sx, "x")
+            Xs.append(S[:nx])
+            Ts.append(S[nx] if nT else ca.DM(self.final_time))
+            Cs.append(S[nx + nT:] if nc else None)
+            nx_list.append(nxs)
+            if k < N:
+                U = new(f"U{k}", nu, self.u_lo, self.u_hi, self.u_scale, "u")
+                Z = new(f"Z{k}", nz, np.tile(self.x_lo, nz // nx), np.tile(self.x_hi, nz // nx), zscale, "z") \
+                    if nz else ca.MX(0, 1)
+                Us.append(U)
+                Zs.append(Z)
+                nu_list.append(nu + nz)
+        nu_list.append(0)
+
+        cost = 0
+        stage_g = [[] for _ in range(N + 1)]  # (expr, lo, hi) lists per stage, gap first
+
+        def add(k, expr, lo, hi):
+            stage_g[k].append((expr, np.asarray(lo, float).reshape(-1), np.asarray(hi, float).reshape(-1)))
+
+        for k in range(N):
+            h = Ts[k] / N
+            x_end, res, quad = scheme.step(Xs[k], Us[k], Zs[k], h, P)
+            gap = [(Xs[k + 1] - x_end) / ca.DM(self.x_scale)]
+            if nT:
+                gap.append(Ts[k + 1] - Ts[k])
+            if nc:
+                gap.append((Cs[k + 1] - Cs[k]) / ca.DM(self.x_scale))
+            gap = ca.vertcat(*gap)
+            add(k, gap, np.zeros(nxs), np.zeros(nxs))
+            if scheme.n_residual:
+                add(k, res, np.zeros(scheme.n_residual), np.zeros(scheme.n_residual))
+            if k == 0 and nc:
+                add(k, (Cs[0] - Xs[0]) / ca.DM(self.x_scale), np.zeros(nx), np.zeros(nx))
+            pts = scheme.points(Xs[k], Zs[k])
+            if k == N - 1:  # the last node belongs to the last interval (its control holds there)
+                pts = ca.horzcat(pts, x_end)
+            for c in self._path:
+                for j in range(pts.size2()):
+                    add(k, c.fun(pts[:, j], Us[k], P) / ca.DM(c.scale), c.lower / c.scale, c.upper / c.scale)
+            cost = cost + quad
+        x0_ref = Cs[N] if nc else Xs[0]
+        for c in self._boundary:
+            add(N, c.fun(x0_ref, Xs[N], Ts[N]) / ca.DM(c.scale), c.lower / c.scale, c.upper / c.scale)
+        if self._mayer is not None:
+            cost = cost + self._mayer(x0_ref, Xs[N], Ts[N])
+        for k in range(N + 1):
+            n = 0
+            for expr, lo, hi in stage_g[k]:
+                g.append(expr)
+                lbg.append(lo)
+                ubg.append(hi)
+                n += expr.numel()
+            ng_list.append(n - (nxs if k < N else 0))
+        wv = ca.vertcat(*w)
+        gv = ca.vertcat(*g)
+        pieces = dict(
+            nlp={"x": wv, "f": cost, "g": gv},
+            lbw=np.concatenate(lbw), ubw=np.concatenate(ubw), wscale=np.concatenate(wscale),
+            lbg=np.concatenate(lbg) if lbg else np.zeros(0), ubg=np.concatenate(ubg) if ubg else np.zeros(0),
+            nx=nx_list, nu=nu_list, ng=ng_list, scheme=scheme, nxs=nxs, nT=nT, nc=nc, nz=nz,
+        )
+        pieces["layout"] = hashlib.sha1(repr((self.N, self.transcription, nx_list, nu_list, ng_list,
+                                              md.name)).encode()).hexdigest()[:16]
+        return pieces
+
+    def _guess_vector(self, pc, guess) -> np.ndarray:
+        """Physical initial guess of the NLP variables, shape (n_w,)."""
+        N, nx, nu = self.N, self.model.nx, self.model.nu
+        scheme = pc["scheme"]
+        if guess is None:
+            def mid(lo, hi):
+                both = np.isfinite(lo) & np.isfinite(hi)
+                return np.where(both, 0.5 * (np.where(both, lo, 0.0) + np.where(both, hi, 0.0)),
+                                np.where(np.isfinite(lo), lo, np.where(np.isfinite(hi), hi, 0.0)))
+            x0 = np.clip(mid(self.x0_lo, self.x0_hi), self.x_lo, self.x_hi)
+            xf = np.clip(mid(self.xf_lo, self.xf_hi), self.x_lo, self.x_hi)
+            frac = np.linspace(0, 1, N + 1)
+            X = x0[None, :] + frac[:, None] * (xf - x0)[None, :]
+            U = np.tile(np.clip(np.zeros(nu), self.u_lo, self.u_hi), (N + 1, 1))
+            g = InitialGuess(frac, X, U, self.T_guess)
+        elif isinstance(guess, OCPResult):
+            g = InitialGuess(guess.t, guess.x, guess.u, guess.final_time)
+        elif isinstance(guess, InitialGuess):
+            g = guess
+        else:
+            raise ConfigError(f"solve: initial_guess of type {type(guess).__name__}; accepted: None, "
+                              "InitialGuess, OCPResult")
+        T = float(g.final_time if g.final_time is not None else g.t[-1] - g.t[0])
+        if not self.free_time:
+            T = self.final_time
+        T = min(max(T, self.T_bounds[0]), self.T_bounds[1]) if self.free_time else T
+        nodes = np.linspace(0, 1, N + 1)
+        Xn, Un = g.at(nodes)
+        out = []
+        for k in range(N + 1):
+            out.append(Xn[k])
+            if pc["nT"]:
+                out.append([T])
+            if pc["nc"]:
+                out.append(Xn[0])
+            if k < N:
+                frac_mid = (k + 0.5) / N
+                out.append(g.at(np.array([frac_mid]))[1][0] if g.u.shape[0] == g.t.size - 1 else Un[k])
+                if pc["nz"]:
+                    zf = (k + scheme.helper_tau) / N
+                    out.append(g.at(zf)[0].reshape(-1))
+        return np.concatenate([np.asarray(o, float).reshape(-1) for o in out])
+
+    # ------------------------------------------------------------------ solve
+    def solve(self, solver: SolverName = "ipopt", options: Mapping | None = None, initial_guess=None, *,
+              warm_start: bool = True, verbose: bool = False, feasibility_tol: float = 1e-6) -> OCPResult:
+        """Transcribe and solve.
+
+        Parameters
+        ----------
+        solver : {"ipopt", "fatrop", "sqpmethod"}
+        options : mapping, optional
+            Plugin options: Ipopt options (``max_iter``, ``tol``, ...) for
+            "ipopt", FATROP options for "fatrop", CasADi ``sqpmethod``
+            options (``qpsol``, ``qpsol_options``, ``max_iter``, ...) for
+            "sqpmethod".  Unknown options raise `ConfigError`.
+        initial_guess : InitialGuess or OCPResult, optional
+            An `OCPResult` of an OCP with the same layout warm-starts primal
+            and dual variables (Ipopt ``warm_start_init_point`` when
+            ``warm_start``); otherwise it is interpolated like a trajectory.
+        verbose : bool
+            Let the solver print.
+        feasibility_tol : float
+            Constraint violation above which a failed solve is reported as infeasible.
+
+        Returns
+        -------
+        OCPResult
+            Never raises on a failed solve; the status says what happened.
+        """
+        if solver not in SOLVERS:
+            raise ConfigError(f"solve: solver = {solver!r}; accepted: {', '.join(map(repr, SOLVERS))}")
+        options = dict(options or {})
+        pc = self._build()
+        nlp, wscale = pc["nlp"], pc["wscale"]
+        lbg, ubg = pc["lbg"], pc["ubg"]
+        w0 = self._guess_vector(pc, initial_guess) / wscale
+        lam_x0 = lam_g0 = None
+        if isinstance(initial_guess, OCPResult) and initial_guess.layout == pc["layout"] \
+                and initial_guess.w is not None and np.all(np.isfinite(initial_guess.w)):
+            w0 = np.asarray(initial_guess.w, float) / wscale
+            lam_x0, lam_g0 = initial_guess.lam_x, initial_guess.lam_g
+        w0 = np.clip(w0, pc["lbw"], pc["ubw"])
+        equality = [bool(lo == hi) for lo, hi in zip(lbg, ubg)]
+        # one SX graph evaluates faster than MX calls of SX functions; CVODES steps cannot be expanded
+        expand = not (self.transcription.method == "multiple-shooting" and self.transcription.integrator == "cvodes")
+        if not ca.has_nlpsol(solver):
+            return self._failed(pc, w0, solver, f"CasADi build has no nlpsol plugin {solver!r}")
+        if solver == "ipopt":
+            ipopt = {"print_level": 5 if verbose else 0, "sb": "yes"}
+            if lam_x0 is not None and warm_start:
+                ipopt.update(warm_start_init_point="yes", warm_start_bound_push=1e-9,
+                             warm_start_mult_bound_push=1e-9, mu_init=1e-6)
+            ipopt.update(options)
+            opts = {"ipopt": ipopt, "print_time": False, "expand": expand}
+        elif solver == "fatrop":
+            bad = sorted(set(options) - _FATROP_OPTIONS)
+            if bad:
+                raise ConfigError(f"solve: unknown fatrop options {bad}; accepted: {sorted(_FATROP_OPTIONS)}")
+            fat = {"print_level": 5 if verbose else 0}
+            fat.update(options)
+            opts = {"fatrop": fat, "structure_detection": "manual", "N": self.N, "nx": pc["nx"], "nu": pc["nu"],
+                    "ng": pc["ng"], "equality": equality, "print_time": False, "expand": expand}
+        else:
+            opts = {"print_time": False, "print_header": verbose, "print_iteration": verbose, "print_status": verbose}
+            qp_opts = {}
+            qpsol = options.get("qpsol", "qpoases")
+            if not ca.has_conic(qpsol):
+                return self._failed(pc, w0, solver, f"CasADi build has no conic plugin {qpsol!r}")
+            if qpsol == "qpoases":
+                qp_opts = {"printLevel": "none", "error_on_fail": False}
+            elif qpsol == "hpipm":
+                qp_opts = {"N": self.N, "nx": pc["nx"], "nu": pc["nu"], "ng": pc["ng"], "error_on_fail": False,
+                           "hpipm": {"iter_max": 200}, "print_time": False}
+            qp_opts.update(options.pop("qpsol_options", {}))
+            opts.update({"qpsol": qpsol, "qpsol_options": qp_opts, "error_on_fail": False})
+            opts.update(options)
+        try:
+            S = ca.nlpsol("ocp", solver, nlp, opts)
+        except RuntimeError as exc:
+            text = str(exc)
+            if "option" in text.lower():
+                raise ConfigError(f"solve: option rejected by {solver!r}: {text.strip().splitlines()[-1]}") from None
+            return self._failed(pc, w0, solver, f"nlpsol construction failed: {text.strip().splitlines()[-1]}")
+        args = dict(x0=w0, lbx=pc["lbw"], ubx=pc["ubw"], lbg=lbg, ubg=ubg)
+        if lam_x0 is not None and warm_start:
+            args.update(lam_x0=np.asarray(lam_x0) * wscale, lam_g0=lam_g0)
+        t0 = time.perf_counter()
+        try:
+            sol = S(**args)
+            err = None
+        except RuntimeError as exc:
+            sol, err = None, str(exc).strip().splitlines()[-1] if str(exc).strip() else repr(exc)
+        wall = time.perf_counter() - t0
+        stats = S.stats()
+        if stats.get("return_status") == "Invalid_Option":
+            raise ConfigError(f"solve: Ipopt rejected an option in {sorted(options)}")
+        if sol is None:
+            return self._failed(pc, w0, solver, f"solver raised: {err}", stats=stats, wall=wall)
+        wt = np.array(sol["x"]).ravel()
+        viol = self._violation(pc, wt, np.array(sol["g"]).ravel())
+        status, msg = status_from_stats(solver, stats, viol, feasibility_tol)
+        if status.success and viol > max(feasibility_tol, 1e-4):
+            status, msg = Status.SOLVER_ERROR, f"{msg} (but constraint violation {viol:.3g})"
+        return self._result(pc, wt, float(sol["f"]), status, msg, solver, stats, wall, viol,
+                            np.array(sol["lam_x"]).ravel() / wscale, np.array(sol["lam_g"]).ravel())
+
+    @staticmethod
+    def _violation(pc, wt, gv) -> float:
+        v = 0.0
+        if wt.size:
+            v = max(v, float(np.max(np.maximum(pc["lbw"] - wt, 0))), float(np.max(np.maximum(wt - pc["ubw"], 0))))
+        if gv.size:
+            v = max(v, float(np.max(np.maximum(pc["lbg"] - gv, 0))), float(np.max(np.maximum(gv - pc["ubg"], 0))))
+        return v if np.isfinite(v) else float("inf")
+
+    def _failed(self, pc, w0, solver, msg, stats=None, wall=0.0) -> OCPResult:
+        f = ca.Function("fg", [pc["nlp"]["x"]], [pc["nlp"]["f"], pc["nlp"]["g"]])
+        try:
+            fv, gv = (np.array(v).ravel() for v in f(w0))
+            cost, viol = float(fv[0]), self._violation(pc, w0, gv)
+        except RuntimeError:
+            cost, viol = float("nan"), float("inf")
+        return self._result(pc, w0, cost, Status.SOLVER_ERROR, msg, solver, stats or {}, wall, viol, None, None)
+
+    def _result(self, pc, wt, cost, status, msg, solver, stats, wall, viol, lam_x, lam_g) -> OCPResult:
+        N, nx, nu = self.N, self.model.nx, self.model.nu
+        w = wt * pc["wscale"]
+        X, U, i, T = [], [], 0, self.final_time
+        for k in range(N + 1):
+            s = w[i:i + pc["nxs"]]
+            X.append(s[:nx])
+            if pc["nT"]:
+                T = float(s[nx])
+            i += pc["nxs"]
+            if k < N:
+                U.append(w[i:i + nu])
+                i += nu + pc["nz"]
+        keep = {k: v for k, v in stats.items() if isinstance(v, (int, float, str, bool))}
+        iters = int(stats.get("iter_count", stats.get("iterations", {}).get("iter", [0])[-1]
+                               if isinstance(stats.get("iterations"), dict) and stats["iterations"].get("iter")
+                               else 0))
+        path_fun = self._path_function()
+        return OCPResult(
+            status=status, message=str(msg), solver=solver, transcription=self.transcription.label,
+            t=np.linspace(0.0, float(T), N + 1), x=np.array(X), u=np.array(U).reshape(N, nu),
+            final_time=float(T), cost=float(cost), iterations=iters, wall_time_s=float(wall),
+            constraint_violation=float(viol), state_names=tuple(self.model.state_names),
+            control_names=tuple(self.model.control_names), p=self.p.copy(), stats=keep, w=w,
+            lam_x=lam_x, lam_g=lam_g, layout=pc["layout"], path_function=path_fun, x_scale=self.x_scale.copy(),
+        )
+
+    def _path_function(self) -> ca.Function | None:
+        if not self._path:
+            return None
+        x, u, p = ca.SX.sym("x", self.model.nx), ca.SX.sym("u", self.model.nu), ca.SX.sym("p", self.model.np)
+        vals = ca.vertcat(*[c.fun(x, u, p) for c in self._path])
+        lo = ca.DM(np.concatenate([c.lower for c in self._path]))
+        hi = ca.DM(np.concatenate([c.upper for c in self._path]))
+        return ca.Function("path", [x, u, p], [vals, lo, hi])

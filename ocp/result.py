@@ -1,0 +1,288 @@
+"""The result of an OCP solve: status, trajectories, solver statistics and a re-simulation check.
+
+`OCPResult` is a frozen dataclass.  A failed solve is still an `OCPResult`:
+its `status` says how it failed, ``message`` carries the solver's own words,
+and ``t, x, u`` hold the best iterate the solver returned.
+
+`OCPResult.verify` re-integrates the optimal controls with CVODES and reports
+how far the transcribed trajectory is from the re-simulated one, and how far
+the solution violates the NLP's constraints.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import Literal
+
+import casadi as ca
+import numpy as np
+import xarray as xr
+
+from singletrack.errors import ConfigError
+from singletrack.models.core import IntegratorOptions, Model
+
+__all__ = ["Status", "OCPResult", "Verification", "status_from_stats"]
+
+
+class Status(enum.Enum):
+    """Outcome of an OCP solve."""
+
+    SOLVED = "solved"
+    ACCEPTABLE = "acceptable"
+    INFEASIBLE = "infeasible"
+    MAX_ITERATIONS = "max_iterations"
+    SOLVER_ERROR = "solver_error"
+
+    @property
+    def success(self) -> bool:
+        """True for `SOLVED` and `ACCEPTABLE`."""
+        return self in (Status.SOLVED, Status.ACCEPTABLE)
+
+
+_IPOPT_STATUS = {
+    "Solve_Succeeded": Status.SOLVED,
+    "Solved_To_Acceptable_Level": Status.ACCEPTABLE,
+    "Infeasible_Problem_Detected": Status.INFEASIBLE,
+    "Maximum_Iterations_Exceeded": Status.MAX_ITERATIONS,
+    "Maximum_CpuTime_Exceeded": Status.MAX_ITERATIONS,
+    "Maximum_WallTime_Exceeded": Status.MAX_ITERATIONS,
+}
+
+
+def status_from_stats(solver: str, stats: dict, constraint_violation: float, tol: float) -> tuple[Status, str]:
+    """Map a CasADi solver's ``stats()`` to a `Status` and the solver's message.
+
+    Parameters
+    ----------
+    solver : {"ipopt", "fatrop", "sqpmethod"}
+    stats : dict
+        ``casadi.Function.stats()`` of the nlpsol.
+    constraint_violation : float
+        Max violation of the NLP constraints and bounds at the returned point.
+    tol : float
+        Feasibility tolerance: a failed run whose point violates the
+        constraints by more than this after restoration reports `INFEASIBLE`.
+    """
+    msg = str(stats.get("return_status", stats.get("unified_return_status", "")))
+    if msg in _IPOPT_STATUS:
+        return _IPOPT_STATUS[msg], msg
+    low = msg.lower()
+    if "max" in low and "iter" in low:
+        return Status.MAX_ITERATIONS, msg
+    if "infeasib" in low:
+        return Status.INFEASIBLE, msg
+    if stats.get("success", False):
+        return Status.SOLVED, msg or "success"
+    if ("restoration" in low or "feasib" in low) and constraint_violation > tol:
+        return Status.INFEASIBLE, msg
+    return Status.SOLVER_ERROR, msg or "solver failed without a message"
+
+
+@dataclass(frozen=True)
+class Verification:
+    """What `OCPResult.verify` found.
+
+    Attributes
+    ----------
+    max_state_deviation : float
+        Max over nodes and states of ``|x_sim - x_ocp| / x_scale`` when each
+        interval is re-integrated (CVODES, tight tolerances) from the OCP's own
+        node state with the OCP's control: the transcription's local error,
+        in the units of each state divided by its scale (1 when unscaled).
+    max_state_deviation_by_name : dict of str -> float
+        The same per state, in the state's own unit.
+    open_loop_max_deviation_by_name : dict of str -> float
+        Max deviation per state when the whole horizon is integrated open
+        loop from ``x[0]``; grows with the instability of the system, so it
+        is reported apart.
+    max_constraint_violation : float
+        Max violation of the NLP's constraints and variable bounds at the
+        returned point (dynamics defects, path, boundary), in scaled units.
+    max_path_violation : float
+        Max violation of the OCP's path constraints evaluated on the
+        re-integrated trajectory at ``resolution`` points per interval.
+    """
+
+    max_state_deviation: float
+    max_state_deviation_by_name: dict = field(default_factory=dict)
+    open_loop_max_deviation_by_name: dict = field(default_factory=dict)
+    max_constraint_violation: float = 0.0
+    max_path_violation: float = 0.0
+
+
+@dataclass(frozen=True)
+class OCPResult:
+    """Solution (or best iterate) of an `singletrack.ocp.ocp.OCP`.
+
+    Attributes
+    ----------
+    status : Status
+    message : str
+        The solver's own return status.
+    solver : str
+    transcription : str
+        ``"radau"``, ``"hermite-simpson"`` or ``"multiple-shooting"``.
+    t : numpy.ndarray, shape (N+1,)
+        Mesh nodes, s (or the independent variable's unit).
+    x : numpy.ndarray, shape (N+1, n_x)
+        States at the nodes.
+    u : numpy.ndarray, shape (N, n_u)
+        Control of each interval (held constant over it).
+    final_time : float
+    cost : float
+    iterations : int
+    wall_time_s : float
+        Wall time of the solver call, s.
+    constraint_violation : float
+        Max violation of constraints and bounds at the returned point.
+    state_names, control_names : tuple of str
+    p : numpy.ndarray, shape (n_p,)
+        Model parameters used.
+    stats : dict
+        Selected solver statistics (plain Python values).
+    w, lam_x, lam_g : numpy.ndarray
+        Raw NLP primal and dual values (for a warm start of the same OCP).
+    layout : str
+        Fingerprint of the NLP layout; a warm start reuses ``w`` and the
+        multipliers only when the layouts match.
+    path_function : casadi.Function or None
+        ``g(x, u, p) -> (values, lower, upper)`` of the path constraints, for `verify`.
+    """
+
+    status: Status
+    message: str
+    solver: str
+    transcription: str
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    final_time: float
+    cost: float
+    iterations: int
+    wall_time_s: float
+    constraint_violation: float
+    state_names: tuple
+    control_names: tuple
+    p: np.ndarray
+    stats: dict = field(default_factory=dict, repr=False)
+    w: np.ndarray = field(default=None, repr=False)
+    lam_x: np.ndarray = field(default=None, repr=False)
+    lam_g: np.ndarray = field(default=None, repr=False)
+    layout: str = field(default="", repr=False)
+    path_function: object = field(default=None, repr=False, compare=False)
+    x_scale: np.ndarray = field(default=None, repr=False)
+
+    @property
+    def success(self) -> bool:
+        return self.status.success
+
+    @property
+    def N(self) -> int:
+        return int(self.u.shape[0])
+
+    def state(self, name: str) -> np.ndarray:
+        """Node values of state ``name``, shape (N+1,)."""
+        return self.x[:, list(self.state_names).index(name)]
+
+    def control(self, name: str) -> np.ndarray:
+        """Interval values of control ``name``, shape (N,)."""
+        return self.u[:, list(self.control_names).index(name)]
+
+    def to_dataset(self, model: Model | None = None) -> xr.Dataset:
+        """The solution as an `xarray.Dataset`.
+
+        States over ``time`` (N+1), controls over ``control_time`` (N, the
+        interval starts), scalar outputs of ``model`` (when given) over
+        ``control_time`` at the interval starts; units in attributes.
+        """
+        data = {}
+        units_x = dict(zip(model.state_names, model.x.units)) if model is not None else {}
+        units_u = dict(zip(model.control_names, model.u.units)) if model is not None else {}
+        for i, n in enumerate(self.state_names):
+            data[n] = xr.DataArray(self.x[:, i], dims="time", attrs={"units": units_x.get(n, "")})
+        for i, n in enumerate(self.control_names):
+            data[n] = xr.DataArray(self.u[:, i], dims="control_time", attrs={"units": units_u.get(n, "")})
+        if model is not None and model.output_function is not None and self.N > 0:
+            outs = model.outputs(self.x[:-1], self.u, self.p)
+            for k, v in outs.items():
+                if np.ndim(v) == 1:
+                    data[k] = xr.DataArray(v, dims="control_time", attrs={"units": model.output_units[k]})
+        ds = xr.Dataset(data, coords={"time": self.t, "control_time": self.t[:-1]})
+        ds.attrs.update(status=self.status.value, message=self.message, solver=self.solver,
+                        transcription=self.transcription, final_time=float(self.final_time),
+                        cost=float(self.cost), iterations=int(self.iterations),
+                        wall_time_s=float(self.wall_time_s))
+        return ds
+
+    def verify(self, model: Model, *, resolution: int = 4,
+               method: Literal["cvodes", "idas"] = "cvodes", rtol: float = 1e-10, atol: float = 1e-10) -> Verification:
+        """Re-integrate the optimal controls and compare with the transcribed states.
+
+        Each interval ``[t_k, t_{k+1}]`` is integrated with the control ``u_k``
+        held constant (as every transcription here holds it) from the OCP's
+        node state ``x_k``; the deviation at ``t_{k+1}`` is the
+        transcription's local error.  The whole horizon is also integrated
+        open loop from ``x_0`` (reported apart: it grows with instability).
+
+        Parameters
+        ----------
+        model : Model
+            The model the OCP was built from (same states and controls).
+        resolution : int
+            Points per interval at which path constraints are evaluated on
+            the re-integrated trajectory (>= 1).
+        method : {"cvodes", "idas"}
+        rtol, atol : float
+            SUNDIALS tolerances.
+
+        Returns
+        -------
+        Verification
+        """
+        if tuple(model.state_names) != tuple(self.state_names) or tuple(model.control_names) != tuple(self.control_names):
+            raise ConfigError(f"verify: model {model.name!r} has states {model.state_names} / controls "
+                              f"{model.control_names}; the result has {self.state_names} / {self.control_names}")
+        if int(resolution) != resolution or resolution < 1:
+            raise ConfigError(f"verify: resolution = {resolution!r}; accepted: integer >= 1")
+        opts = IntegratorOptions(method=method, reltol=rtol, abstol=atol)
+        scale = np.ones(model.nx) if self.x_scale is None else np.asarray(self.x_scale, dtype=float)
+        dev = np.zeros(model.nx)
+        path_viol = 0.0
+        x_ol = self.x[0].copy()
+        dev_ol = np.zeros(model.nx)
+        ol_alive = True
+        for k in range(self.N):
+            h = float(self.t[k + 1] - self.t[k])
+            if not h > 0:
+                continue
+            grid = np.linspace(0.0, h, resolution + 1)
+            integ = model.integrator(grid, opts)
+            pu = np.concatenate([self.u[k], self.p])
+            try:
+                xs = np.array(integ(x0=self.x[k], p=pu)["xf"]).T  # (resolution, nx)
+            except RuntimeError:
+                dev[:] = np.inf
+                continue
+            dev = np.maximum(dev, np.abs(xs[-1] - self.x[k + 1]))
+            if self.path_function is not None:
+                for xi in np.vstack([self.x[k][None, :], xs[:-1]]):
+                    val, lo, hi = (np.array(v).ravel() for v in self.path_function(xi, self.u[k], self.p))
+                    if val.size:
+                        path_viol = max(path_viol, float(np.max(np.maximum(lo - val, 0.0))),
+                                        float(np.max(np.maximum(val - hi, 0.0))))
+            if ol_alive:
+                try:
+                    x_ol = np.array(integ(x0=x_ol, p=pu)["xf"])[:, -1]
+                    dev_ol = np.maximum(dev_ol, np.abs(x_ol - self.x[k + 1]))
+                except RuntimeError:
+                    ol_alive = False
+                    dev_ol[:] = np.inf
+        names = tuple(self.state_names)
+        return Verification(
+            max_state_deviation=float(np.max(dev / scale)) if dev.size else 0.0,
+            max_state_deviation_by_name={n: float(d) for n, d in zip(names, dev)},
+            open_loop_max_deviation_by_name={n: float(d) for n, d in zip(names, dev_ol)},
+            max_constraint_violation=float(self.constraint_violation),
+            max_path_violation=float(path_viol),
+        )
