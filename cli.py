@@ -153,7 +153,7 @@ def _simulate(args) -> int:
     from singletrack.analysis.plots import plot_timeseries, plot_xy
     from singletrack.models import motorcycle
     from singletrack.models.core import IntegratorOptions
-    from singletrack.mpc.simulate import MeasurementNoise, simulate
+    from singletrack.mpc.simulate import MeasurementNoise, roll_limit, simulate
     from singletrack.mpc.steer_step import SteerStepController, SteerStepOptions
 
     out = args.out or Path("results") / "simulate"
@@ -167,10 +167,9 @@ def _simulate(args) -> int:
     controller = SteerStepController(plant, options)
     x0 = controller.turns[0].state
     noise = MeasurementNoise.dissertation(plant) if args.noise else None
-    fall = math.radians(60.0)
     ds = simulate(plant, controller, x0, args.t_final, args.dt, control_period=args.control_period, noise=noise,
                   seed=args.seed, integrator=IntegratorOptions(method="rk4", substeps=2), progress=sys.stderr.isatty(),
-                  stop_when=lambda t, x: "fall: |phi_b| > 60 deg" if abs(x[plant.x.index("phi_b")]) > fall else None)
+                  stop_when=roll_limit(plant, 60.0))
     wall = time.perf_counter() - t_start
     final = controller.turns[-1]
     phi_end = float(ds["phi_b"].values[-1])

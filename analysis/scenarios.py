@@ -32,7 +32,7 @@ from singletrack.errors import ConfigError
 from singletrack.models import IntegratorOptions, motorcycle
 from singletrack.models.ch2_motorcycle import motorcycle_state, steady_turn
 from singletrack.mpc.eic import EICTracking
-from singletrack.mpc.simulate import MeasurementNoise, simulate
+from singletrack.mpc.simulate import MeasurementNoise, roll_limit, simulate
 from singletrack.mpc.velocity_field import VelocityFieldOptions, VelocityFieldPathFollowing
 from singletrack.ocp import paths
 
@@ -196,11 +196,10 @@ def run_scenario(
         ctrl = VelocityFieldPathFollowing(plant, reference, VelocityFieldOptions(beta_1=spec.beta_1,
                                                                                  beta_2=spec.beta_2, **extra))
     noise = MeasurementNoise.dissertation(plant).scaled(noise_scale) if spec.noise else None
-    fall = math.radians(60.0)
     t0 = time.perf_counter()
     ds = simulate(plant, ctrl, x0, spec.t_final, 0.005, control_period=0.02, noise=noise, seed=seed,
                   integrator=IntegratorOptions("rk4", substeps=2), progress=progress,
-                  stop_when=lambda t, x: "fall: |phi_b| > 60 deg" if abs(x[3]) > fall else None)
+                  stop_when=roll_limit(plant, 60.0))
     wall = time.perf_counter() - t0
     ds.attrs["wall_time"] = wall
     ds.attrs["scenario"] = name

@@ -15,7 +15,7 @@ from singletrack.analysis.metrics import scenario_metrics
 from singletrack.models import IntegratorOptions, motorcycle
 from singletrack.models.ch2_motorcycle import steady_turn
 from singletrack.mpc.eic import EICGains, EICTracking
-from singletrack.mpc.simulate import MeasurementNoise, simulate
+from singletrack.mpc.simulate import MeasurementNoise, roll_limit, simulate
 from singletrack.ocp.paths import eight_25m_trajectory
 
 
@@ -32,7 +32,7 @@ def main():
             ds = simulate(plant, ctrl, x0, 60.0, 0.005, control_period=0.02,
                           noise=MeasurementNoise.dissertation(plant) if noise else None, seed=0,
                           integrator=IntegratorOptions("rk4", substeps=2),
-                          stop_when=lambda t, x: "fall" if abs(x[3]) > math.radians(60) else None)
+                          stop_when=roll_limit(plant, 60.0))
             m = scenario_metrics(ds, reference.period)
             rows.append({"noise": noise, "sigma_blend": blend, "termination": ds.attrs["termination"],
                          "t_end_s": float(ds["time"].values[-1]), **m})

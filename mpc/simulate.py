@@ -82,6 +82,7 @@ from singletrack.mpc.controller import Controller, Measurement
 
 __all__ = [
     "simulate",
+    "roll_limit",
     "MeasurementNoise",
     "Disturbance",
     "SimulationWarning",
@@ -89,6 +90,26 @@ __all__ = [
 ]
 
 _DEG = math.pi / 180.0
+
+
+def roll_limit(model: Model, degrees: float = 60.0, state: str = "phi_b") -> Callable[[float, np.ndarray], str | None]:
+    """A ``stop_when`` for `simulate` that ends the run when ``|state| > degrees`` (a fall).
+
+    Parameters
+    ----------
+    model : Model
+        Model whose state ``state`` (rad) is watched.
+    degrees : float
+        Limit, deg (> 0).
+    state : str
+        State name.
+    """
+    if not (degrees > 0 and math.isfinite(degrees)):
+        raise ConfigError(f"roll_limit: degrees = {degrees!r}; accepted: finite > 0")
+    i, limit = model.x.index(state), degrees * _DEG
+    reason = f"fall: |{state}| > {degrees:g} deg"
+    return lambda t, x: reason if abs(x[i]) > limit else None
+
 # Relative tolerance when checking that control_period / dt and t_final / dt are integers:
 # far above double rounding of a quotient (~1e-16), far below any intended fractional step.
 _GRID_RTOL = 1e-9

@@ -10,20 +10,9 @@ from singletrack.models import IntegratorOptions, motorcycle
 from singletrack.models.ch2_motorcycle import motorcycle_state
 from singletrack.mpc.simulate import simulate
 from singletrack.mpc.velocity_field import VelocityFieldOptions, VelocityFieldPathFollowing
+from singletrack.ocp.paths import eight_2_66 as Eight  # (2.66), tau-parameterized
 
 PLANT = motorcycle(tire="coupled")
-
-
-class Eight:
-    """(2.66): X_d = 25 sin(0.1 pi tau), Y_d = 40 cos(0.05 pi tau), with analytic tau-derivatives."""
-
-    continuity = 99
-
-    def evaluate(self, tau, order=4):
-        k = np.arange(order + 1)
-        wx, wy = 0.1 * np.pi, 0.05 * np.pi
-        return np.column_stack([25 * wx**k * np.sin(wx * tau + k * np.pi / 2),
-                                40 * wy**k * np.cos(wy * tau + k * np.pi / 2)])
 
 
 def test_field_on_the_path_is_the_path_velocity_and_tau_runs_at_one():
