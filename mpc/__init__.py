@@ -10,10 +10,13 @@ VelocityFieldPathFollowing
     The dissertation's velocity-field path following, §2.6 (`singletrack.mpc.velocity_field`).
 SteerStepController
     The demo's steer step into a steady turn (`singletrack.mpc.steer_step`).
+NMPCTracking
+    Nonlinear MPC trajectory tracking, full NLP or real-time iteration (`singletrack.mpc.nmpc`).
 """
 
 from singletrack.mpc.controller import ConstantControl, Controller, FeedForward, Measurement
 from singletrack.mpc.eic import EICGains, EICLimits, EICTracking
+from singletrack.mpc.nmpc import NMPCOptions, NMPCTracking
 from singletrack.mpc.simulate import Disturbance, MeasurementNoise, SimulationWarning, Termination, simulate
 from singletrack.mpc.steer_step import SteerStepController, SteerStepOptions
 from singletrack.mpc.velocity_field import VelocityFieldOptions, VelocityFieldPathFollowing
@@ -24,4 +27,5 @@ __all__ = [
     "EICTracking", "EICGains", "EICLimits",
     "VelocityFieldPathFollowing", "VelocityFieldOptions",
     "SteerStepController", "SteerStepOptions",
+    "NMPCTracking", "NMPCOptions",
 ]
