@@ -36,7 +36,7 @@ from singletrack.mpc.simulate import MeasurementNoise, roll_limit, simulate
 from singletrack.mpc.velocity_field import VelocityFieldOptions, VelocityFieldPathFollowing
 from singletrack.ocp import paths
 
-__all__ = ["ScenarioSpec", "SCENARIOS", "ScenarioResult", "run_scenario"]
+__all__ = ["ScenarioSpec", "SCENARIOS", "ScenarioResult", "run_scenario", "scenario_reference", "scenario_initial_state"]
 
 ControllerKind = Literal["eic", "velocity-field"]
 
@@ -87,7 +87,8 @@ SCENARIOS = {
 }
 
 
-def _reference(name: str):
+def scenario_reference(name: str):
+    """The reference trajectory of scenario ``name`` (a `singletrack.ocp.paths` trajectory)."""
     if name == "general":
         return paths.general_trajectory()
     if name == "eight-tracking":
@@ -112,7 +113,8 @@ class ScenarioResult:
     files: tuple[Path, ...]
 
 
-def _initial_state(model, reference, spec: ScenarioSpec) -> np.ndarray:
+def scenario_initial_state(model, reference, spec: ScenarioSpec) -> np.ndarray:
+    """Start state of a scenario: on the reference, on its steady turn when v0 >= 1 m/s, shape (8,)."""
     d = np.asarray(reference.evaluate(0.0, 2), dtype=float)
     speed_ref = float(np.hypot(*d[1]))
     heading = math.atan2(d[1, 1], d[1, 0])
@@ -187,8 +189,8 @@ def run_scenario(
     if kind not in ("eic", "velocity-field"):
         raise ConfigError(f"controller {kind!r}; accepted: 'eic', 'velocity-field'")
     plant = motorcycle(tire=spec.tire)
-    reference = _reference(name)
-    x0 = _initial_state(plant, reference, spec)
+    reference = scenario_reference(name)
+    x0 = scenario_initial_state(plant, reference, spec)
     if kind == "eic":
         ctrl = EICTracking(plant, reference)
     else:

@@ -25,8 +25,8 @@ def main():
     plant, prediction = motorcycle(tire="piecewise"), motorcycle(tire="smooth")
     rows = []
     for name, t_final in (("eight-tracking", 60.0), ("general", 170.0)):
-        reference = scenarios._reference(name)
-        x0 = scenarios._initial_state(plant, reference, scenarios.SCENARIOS[name])
+        reference = scenarios.scenario_reference(name)
+        x0 = scenarios.scenario_initial_state(plant, reference, scenarios.SCENARIOS[name])
         ctrl = NMPCTracking(prediction, reference, NMPCOptions(mode="rti"))
         t0 = time.perf_counter()
         ds = simulate(plant, ctrl, x0, t_final, 0.005, control_period=0.02,
