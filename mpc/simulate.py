@@ -50,7 +50,7 @@ Data variables on ``control_time``
 Global attributes (all NetCDF-safe: str, int, float)
 
 ``model``, ``controller``, ``t0``, ``t_final`` (requested), ``dt``,
-``control_period``, ``n_steps`` (requested), ``seed``, ``noise`` (JSON, std by
+``control_period``, ``n_steps`` (requested), ``seed``, ``measurement_delay`` (s), ``noise`` (JSON, std by
 name in SI/rad), ``parameters`` (JSON name->value), ``integrator`` (JSON),
 ``actuator_limits`` (JSON), ``clip_counts`` (JSON name->count), ``termination``
 (a `Termination` value), ``termination_time`` (s), ``termination_detail``
@@ -476,6 +476,7 @@ def simulate(
     *,
     t0: float = 0.0,
     u_init=None,
+    measurement_delay: float = 0.0,
 ) -> xr.Dataset:
     """Simulate a plant in closed loop with a sample-and-hold controller.
 
@@ -522,6 +523,15 @@ def simulate(
         Control assumed applied before ``t0``: the ``u_prev`` of the first
         `Measurement` and the control in outputs measured at ``t0``.
         Defaults to zeros.
+    measurement_delay : float, keyword-only
+        Sensor delay, s (>= 0, an integer multiple ``d`` of ``dt``; default 0).
+        The `Measurement` at the control instant ``t_k`` carries the state
+        ``x_{k-d}`` (plus that instant's noise draw) and the outputs
+        ``h(x_{k-d}, u_{k-d-1})``; its ``t`` is ``t_{k-d}``. Before ``t0 + delay``
+        the sensor delivers the initial sample (``x0``, outputs with
+        ``u_init``). ``y.u_prev`` stays the control applied over the last step
+        (the controller knows its own commands). The noise sequence is the same
+        as without delay. ``0`` reproduces the undelayed run bit for bit.
 
     Returns
     -------
@@ -600,8 +610,22 @@ def simulate(
             raise ModelError(f"u_init has shape {np.shape(u_init)}, expected ({nu},) for controls {list(u_names)}")
     if not _finite(u_prev):
         raise ConfigError(f"u_init = {u_prev.tolist()} contains NaN/inf; accepted: finite ({nu},) array")
+    try:
+        measurement_delay = float(measurement_delay)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"measurement_delay = {measurement_delay!r}; accepted: finite float >= 0 (s)") from exc
+    if not (math.isfinite(measurement_delay) and measurement_delay >= 0.0):
+        raise ConfigError(f"measurement_delay = {measurement_delay!r}; accepted: finite float >= 0 (s)")
+    q_delay = measurement_delay / dt
+    n_delay = round(q_delay)
+    if abs(q_delay - n_delay) > _GRID_RTOL * max(1.0, q_delay):
+        raise ConfigError(
+            f"measurement_delay = {measurement_delay!r} is not an integer multiple of dt = {dt!r} "
+            f"(ratio {q_delay!r}); accepted: k*dt with integer k >= 0"
+        )
     u_prev.setflags(write=False)
     u_prev_plant = u_prev  # what the plant got (with a control disturbance); outputs are measured with it
+    u_init_plant = u_prev  # the control "before t0", for outputs measured with a delay before t0 + delay
     limits = _limits(plant, actuator_limits)
 
     out_scalar = _scalar_output_names(plant)
@@ -690,13 +714,23 @@ def simulate(
                 if k % m == 0:
                     # ---- measure, call the controller, limit
                     j = n_ctrl
-                    xm = xk.copy()
+                    if n_delay:
+                        kd = k - n_delay  # the sample the (delayed) sensor delivers now
+                        x_meas = X[kd] if kd >= 0 else X[0]
+                        if kd - 1 >= 0:
+                            u_meas = U[kd - 1] + DU[kd - 1] if with_du else U[kd - 1]
+                        else:
+                            u_meas = u_init_plant
+                        t_meas = float(times[max(kd, 0)])
+                    else:
+                        x_meas, u_meas, t_meas = xk, u_prev_plant, tk
+                    xm = x_meas.copy()
                     if noisy_x:
                         xm[ix_noisy] += draws[j, : len(noisy_x)]
                     ym: dict[str, float] = {}
                     if h_eval is not None:
-                        hx_in[:] = xk
-                        hu_in[:] = u_prev_plant
+                        hx_in[:] = x_meas
+                        hu_in[:] = u_meas
                         yv = h_eval().copy()
                         if noisy_y:
                             yv[iy_noisy] += draws[j, len(noisy_x):]
@@ -705,7 +739,7 @@ def simulate(
                             MEAS[j, len(noisy_x):] = yv[iy_noisy]
                     if noisy_x:
                         MEAS[j, : len(noisy_x)] = xm[ix_noisy]
-                    y = Measurement(tk, xm, ym, u_prev, x_names, state_index)
+                    y = Measurement(t_meas, xm, ym, u_prev, x_names, state_index)
                     c0 = _time.perf_counter()
                     result = controller.step(tk, y)
                     CWALL[j] = _time.perf_counter() - c0
@@ -872,6 +906,7 @@ def simulate(
         "control_period": control_period,
         "n_steps": int(n_steps),
         "seed": seed,
+        "measurement_delay": measurement_delay,
         "noise": json.dumps(spec, sort_keys=True),
         "parameters": json.dumps(dict(zip(plant.parameter_names, pv.tolist()))),
         "integrator": json.dumps(asdict(integrator)),
