@@ -4,6 +4,7 @@ Commands
 --------
 simulate     steer-step entry into a steady turn of the Ch.2 motorcycle (the demo)
 closed-loop  the Ch.2 scenarios with the EIC and velocity-field controllers
+compare      NMPC vs EIC vs velocity field on the eight scenarios, with a robustness set
 topp         time-optimal speed profile along a path (reachability, SOCP, toppra)
 contact      Ch.4 tire-road contact: stick-slip maps and stresses
 maneuver     minimum-time maneuver OCPs (direct collocation)
@@ -107,8 +108,14 @@ def build_parser() -> argparse.ArgumentParser:
     cl.add_argument("--out", type=Path, default=None, metavar="DIR",
                     help="output folder (default: results/closed-loop/SCENARIO)")
 
+    from singletrack.analysis.compare_report import add_compare_arguments
     from singletrack.analysis.maneuver_report import add_maneuver_arguments
     from singletrack.analysis.topp_report import add_topp_arguments
+
+    cmp = sub.add_parser("compare", help="NMPC vs EIC vs velocity field, side by side, with a robustness set",
+                         description="Runs every controller on the same plant, noise, start and actuator limits; "
+                                     "writes report.md, overlay figures and comparison.json.")
+    add_compare_arguments(cmp)
 
     mn = sub.add_parser("maneuver", help="minimum-time maneuver OCP of the Ch.2 motorcycle",
                         description="Direct-collocation minimum-time maneuvers; writes solution.nc, figures and "
@@ -274,6 +281,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
+    from singletrack.analysis.compare_report import compare_cli
     from singletrack.analysis.contact_report import contact_cli
     from singletrack.analysis.doa_report import doa_cli
     from singletrack.analysis.maneuver_report import maneuver_cli
@@ -281,7 +289,7 @@ def main(argv: list[str] | None = None) -> int:
 
     handlers = {"simulate": _simulate, "closed-loop": _closed_loop, "params": _params, "whipple": _whipple,
                 "topp": topp_cli, "contact": contact_cli, "doa": doa_cli,
-                "maneuver": maneuver_cli}
+                "maneuver": maneuver_cli, "compare": compare_cli}
     try:
         return handlers[args.command](args)
     except SingletrackError as exc:

@@ -43,6 +43,7 @@ def test_open_loop_steer_step_capsizes_and_is_reported(tmp_path):
     (["simulate", "--model", "car"], "--model"),
     (["params", "nope"], "nope"),
     (["frobnicate"], "frobnicate"),
+    (["compare", "--scenario", "moon"], "--scenario"),
 ])
 def test_bad_arguments_give_one_line_and_status_2(argv, fragment, capsys, tmp_path):
     with pytest.raises(SystemExit) as exc_info:
@@ -61,7 +62,8 @@ def test_module_entry_point_reports_without_traceback():
 
 
 def test_every_command_has_help(capsys):
-    for argv in (["--help"], ["simulate", "--help"], ["params", "--help"], ["whipple", "--help"]):
+    for argv in (["--help"], ["simulate", "--help"], ["params", "--help"], ["whipple", "--help"],
+                 ["compare", "--help"]):
         with pytest.raises(SystemExit) as exc_info:
             main(argv)
         assert exc_info.value.code == 0
