@@ -7,13 +7,15 @@
   closed loop is RK4-discretized in CasADi, folded over the horizon and ``map``-ped over all
   samples; a sample converged when ``|x(T) - x_e|_inf <= tol``. Binomial (Wilson 95 %)
   confidence on the fraction;
-* ``"sos"``          -- sum-of-squares inner estimate ``{V <= rho}`` for polynomial closed loops
-  (cvxpy + Clarabel/SCS), alternating a rho-bisection with multiplier L (V fixed) and a
+* ``"sos"``          -- sum-of-squares inner estimate ``{V <= rho}`` for polynomial closed loops, or
+  polytopic polynomial models (`PolynomialModel`: recast or Taylor model with a bounded remainder,
+  valid on a semialgebraic domain) (cvxpy + Clarabel/SCS), alternating a rho-bisection with multiplier L (V fixed) and a
   V-search (L fixed, minimize the box integral of V), then an a-posteriori check: Gram
   eigenvalues and identity residual, with the sound test ``sum|r_a| <= lambda_min(Q)``;
 * ``"reachability"`` -- the maximal region from which *some* admissible input balances the open
-  loop: bisection along rays with a fixed-horizon minimum-energy OCP per trial (casadi Opti +
-  Ipopt directly; the shared OCP layer ``ocp/ocp.py`` was being written concurrently).
+  loop within a horizon: by default one maximum-radius OCP per ray on the shared OCP layer
+  (`singletrack.ocp.OCP`); ``approach="bisection"`` bisects each ray with a fixed-horizon
+  minimum-energy feasibility problem (casadi Opti + Ipopt) as an independent cross-check.
 
 Systems are `ClosedLoop` objects; `van_der_pol`, `smc_closed_loop` build the reference cases.
 """
@@ -32,7 +34,8 @@ import numpy as np
 from singletrack.errors import ConfigError, ModelError, SolverError
 from singletrack.models.core import Model
 
-__all__ = ["ClosedLoop", "Region", "estimate_region", "van_der_pol", "smc_closed_loop", "van_der_pol_true_area",
+__all__ = ["ClosedLoop", "PolynomialModel", "Region", "estimate_region", "van_der_pol", "smc_closed_loop",
+           "smc_polynomial_model", "gyro_closed_loop", "rider_closed_loop", "van_der_pol_true_area",
            "METHODS"]
 
 METHODS = ("analytic", "sampling", "sos", "reachability")
@@ -58,6 +61,12 @@ class ClosedLoop:
         Open-loop model and its parameters, for ``"reachability"``.
     info : dict
         Controller name and gains (``K``, ``lam`` for the strip (3.11)).
+    polynomial_model : PolynomialModel, optional
+        A polytopic polynomial model on a domain (recast / Taylor model), for ``"sos"``.
+    distance : casadi.Function, optional
+        ``d(x) >= 0``, (n,1) -> scalar: distance to the attractor used by ``"sampling"``
+        (converged when ``d(x(T)) <= tol``); default ``|x - equilibrium|_inf``. An orbit
+        (the gyro balancer's) needs its own.
     """
 
     name: str
@@ -68,10 +77,49 @@ class ClosedLoop:
     polynomial: tuple[Poly, ...] | None = None
     open_loop: tuple[Model, np.ndarray] | None = None
     info: dict = field(default_factory=dict)
+    polynomial_model: "PolynomialModel | None" = None
+    distance: ca.Function | None = None
 
     @property
     def n(self) -> int:
         return len(self.state_names)
+
+
+@dataclass(frozen=True)
+class PolynomialModel:
+    """A polytopic polynomial model of a (possibly non-polynomial) closed loop, for ``"sos"``.
+
+    In the scaled coordinates ``xi = x / scale``: for every ``xi`` with ``g_j(xi) >= 0`` for all
+    domain polynomials, the true ``dxi/dt`` lies in the convex hull of ``vertices[k](xi)``. A
+    recast or a Taylor model with a bounded remainder gives such a model; ``remainder`` states the
+    bound. An SOS certificate then proves ``{V <= rho}`` (inside the domain) is in the DOA.
+
+    Attributes
+    ----------
+    vertices : tuple of tuple of Poly
+        ``K >= 1`` polynomial vector fields, each of length n (exponent tuple -> coefficient).
+    domain : tuple of Poly
+        Polynomials ``g_j`` with the model valid on ``{g_j >= 0 for all j}``; empty: everywhere.
+    scale : numpy.ndarray, shape (n,)
+        State scaling, ``x = scale * xi`` (state units).
+    remainder : str
+        The statement of the approximation and its bound.
+    """
+
+    vertices: tuple
+    domain: tuple = ()
+    scale: np.ndarray = field(default_factory=lambda: np.ones(1))
+    remainder: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.vertices:
+            raise ConfigError("PolynomialModel: vertices is empty; accepted: at least one vector field")
+        n = len(self.vertices[0])
+        if any(len(f) != n for f in self.vertices) or np.asarray(self.scale).shape != (n,):
+            raise ConfigError(f"PolynomialModel: vertex lengths {[len(f) for f in self.vertices]} and scale shape "
+                              f"{np.asarray(self.scale).shape}; accepted: all equal to n = {n}")
+        if np.any(~(np.asarray(self.scale, dtype=float) > 0)):
+            raise ConfigError(f"PolynomialModel: scale = {self.scale!r}; accepted: all > 0")
 
 
 @dataclass(frozen=True)
@@ -135,10 +183,20 @@ def van_der_pol_true_area(mu: float = 1.0, dt: float = 1e-3) -> float:
 
 
 def smc_closed_loop(K: float = 20.0, lam: float = 1.0, form: str = "simplified",
-                    box: tuple[float, float] = (math.radians(10.0), 0.5)) -> ClosedLoop:
+                    box: tuple[float, float] = (math.radians(10.0), 0.5), polynomialize: bool = False) -> ClosedLoop:
     """SMC steering balance (3.9) in closed loop with the stationary bicycle (3.8) or (3.5).
 
-    ``box`` = (max |phi_b| in rad, max |dphi_b| in rad/s).
+    Parameters
+    ----------
+    K, lam : float
+        Gains of (3.9).
+    form : {"simplified", "exact"}
+        The plant: (3.8) or (3.5).
+    box : (float, float)
+        (max |phi_b| in rad, max |dphi_b| in rad/s), the analysis box.
+    polynomialize : bool
+        Attach a `PolynomialModel` (see `smc_polynomial_model`) so that ``"sos"`` applies; without it
+        ``"sos"`` refuses the trigonometric, saturated closed loop.
     """
     from singletrack.models.stationary_bicycle import stationary_bicycle
     from singletrack.mpc.balance import SMCOptions, SlidingModeSteering
@@ -148,9 +206,131 @@ def smc_closed_loop(K: float = 20.0, lam: float = 1.0, form: str = "simplified",
     x = ca.SX.sym("x", 2)
     f = ca.Function("smc_cl", [x], [model.f(x, ctrl.law(x), model.p_default)])
     lo, hi = np.array([-box[0], -box[1]]), np.array([box[0], box[1]])
+    pm = smc_polynomial_model(K, lam, form, box) if polynomialize else None
     return ClosedLoop(f"stationary-bicycle[{form}]", ("phi_b", "dphi_b"), f, (lo, hi), np.zeros(2), None,
                       (model, model.p_default), {"controller": "SlidingModeSteering (3.9)", "K": K, "lam": lam,
-                                                 "form": form})
+                                                 "form": form}, pm)
+
+
+def gyro_closed_loop(form: str = "velocity", options=None,
+                     box: tuple[float, float, float] = (math.radians(6.0), 0.2, 0.8)) -> ClosedLoop:
+    """Energy-shaping gyro balance (3.24)-(3.26) with (3.16) on the gyro bicycle (3.14)-(3.15) or (3.20).
+
+    The attractor is the orbit (3.21)/(3.23) of amplitude ``phi_d``, not a point: ``distance`` is
+    the amplitude error ``|A(x) - phi_d|`` (rad) with ``A(x) = acos(1 - E(x_b)/(m h_b b))`` the
+    amplitude of the pendulum orbit (3.21) through ``x_b`` (energy E of Sec. 3.3.3). Sampling with
+    ``tol`` (rad) then counts the initial states that settle on an orbit within ``tol`` of phi_d.
+
+    Parameters
+    ----------
+    form : {"velocity", "simplified"}
+    options : GyroOptions, optional
+    box : (float, float, float)
+        max |phi_b| (rad), max |dphi_b| (rad/s), max |s_w| (below s_w_max of (3.16)).
+    """
+    from singletrack.models.gyro_bicycle import gyro_bicycle
+    from singletrack.mpc.balance import GyroEnergyShaping, GyroOptions
+
+    model = gyro_bicycle(form=form)  # type: ignore[arg-type]
+    ctrl = GyroEnergyShaping(model, options or GyroOptions())
+    x = ca.SX.sym("x", 3)
+    f = ca.Function("gyro_cl", [x], [model.f(x, ctrl.law(x), model.p_default)])
+    m, h, b = ctrl._q
+    E = ctrl.energy_error(x) + ctrl.E_d
+    amp = ca.acos(ca.fmax(ca.fmin(1 - E / (m * h * b), 1), -1))
+    dist = ca.Function("orbit_distance", [x], [ca.fabs(amp - ctrl.options.phi_d)])
+    hi = np.array(box, dtype=float)
+    return ClosedLoop(f"gyro-bicycle[{form}]", ("phi_b", "dphi_b", "s_w"), f, (-hi, hi), np.zeros(3), None,
+                      (model, model.p_default),
+                      {"controller": "GyroEnergyShaping (3.24)-(3.26)", "k1": ctrl.options.k1, "k2": ctrl.options.k2,
+                       "b": ctrl.options.b, "phi_d": ctrl.options.phi_d, "form": form}, None, dist)
+
+
+def rider_closed_loop(options=None, box: tuple[float, float, float, float] = (0.4, 1.0, 0.2, 1.0)) -> ClosedLoop:
+    """Hierarchical SMC (6.5)-(6.10) on the rider-bicycle (6.4) with ``tau_h = 0``.
+
+    With the NDOB configured (``options.gamma``) its ``S bw^2 / beta`` term is in the law and
+    ``d_hat = 0`` exactly (see `HierarchicalSMC.law`), so the closed loop has the four plant states.
+
+    Parameters
+    ----------
+    options : HSMCOptions, optional
+        Default: Sec. 6.2.3 gains with gamma = 3 and ``switching=False``.
+    box : 4 floats
+        max |phi_b| (rad), |dphi_b| (rad/s), |phi_h| (rad), |dphi_h| (rad/s).
+    """
+    from singletrack.models.rider_bicycle import rider_bicycle
+    from singletrack.mpc.balance import HierarchicalSMC, HSMCOptions
+
+    model = rider_bicycle()
+    o = options or HSMCOptions(switching=False)
+    ctrl = HierarchicalSMC(model, o)
+    x = ca.SX.sym("x", 4)
+    f = ca.Function("hsmc_cl", [x], [model.f(x, ca.vertcat(ctrl.law(x), 0), model.p_default)])
+    hi = np.array(box, dtype=float)
+    return ClosedLoop("rider-bicycle", ("phi_b", "dphi_b", "phi_h", "dphi_h"), f, (-hi, hi), np.zeros(4), None,
+                      None, {"controller": "HierarchicalSMC (6.9)-(6.10)" + (" + NDOB (6.6)" if o.gamma else ""),
+                             "gamma": o.gamma, "switching": o.switching, "lam0": o.lam0, "K": o.K})
+
+
+def smc_polynomial_model(K: float = 20.0, lam: float = 1.0, form: str = "simplified",
+                         box: tuple[float, float] = (math.radians(10.0), 0.5)) -> PolynomialModel:
+    """Polytopic polynomial model of the SMC closed loop on the unsaturated strip, for ``"sos"``.
+
+    Where ``|phi_g| < phi_g_max`` (the strip (3.11)) the SMC (3.9) cancels f1 of (3.8) exactly,
+    so on (3.8) the closed loop *is* the linear (3.10): ``phidd = -K/lam phi - (1/lam + K) phid``.
+    On (3.5) f1 carries ``alpha(phi_g) = 1 - cos(2 xi phi_g / pi)`` instead of 0.05, which leaves
+    ``c sin(phi) (alpha - 0.05)`` with ``c = m g R_t l_b / ((I_x + m h_b^2) l)``; with
+    ``sin(phi) = phi sinc(phi)``, ``sinc in [sinc(r1), 1]`` on ``|phi| <= r1`` and
+    ``alpha in [0, 1 - cos(2 xi phi_g_max / pi)]`` this is ``kappa phi``,
+    ``kappa in [-0.05 c, (alpha_max - 0.05) c sinc(r1)]``: two vertices (3.5), one (3.8).
+
+    The domain is a polynomial *inner* bound of the strip: with ``N(x) = -dphi - lam f1 - K s``,
+    ``|N| <= phi_g_max lam f2``, and the alternating-series bounds ``|sin(phi) - phi| <= |phi|^3/6
+    <= r1 phi^2 / 6`` and ``cos(phi) >= 1 - phi^2/2`` (valid for ``|phi| <= r1``), the strip contains
+    ``{phi_g_max lam B (1 - phi^2/2) - lam A r1 phi^2/6 -+ l(x) >= 0, phi^2 <= r1^2}``, with
+    ``f1 = A sin(phi)``, ``f2 = B cos(phi)`` and ``l(x) = -(lam A + K) phi - (1 + K lam) dphi`` the
+    linear part of N. Coordinates are scaled by the box: ``x = (r1, r2) * xi``.
+
+    A certified ``{V <= rho}`` is therefore an invariant subset of the strip on which (3.10)
+    holds: the region where the assumptions of (3.11) really hold.
+    """
+    from singletrack.models.stationary_bicycle import stationary_bicycle
+    from singletrack.mpc.balance import SMCOptions, SlidingModeSteering
+
+    if form not in ("simplified", "exact"):
+        raise ConfigError(f"smc_polynomial_model: form = {form!r}; accepted: 'simplified', 'exact'")
+    model = stationary_bicycle(form="simplified")
+    ctrl = SlidingModeSteering(model, SMCOptions(K=K, lam=lam))
+    q = dict(zip(model.parameter_names, model.p_default))
+    inertia = q["I_x"] + q["m"] * q["h_b"] ** 2
+    from singletrack.models.stationary_bicycle import ALPHA_SIMPLIFIED as a0
+
+    A = q["m"] * q["g"] / inertia * (q["h_b"] + a0 * q["R_t"] * q["l_b"] / q["l"])
+    gain = q["l_t"] * math.cos(q["xi"]) - 12 * q["R_t"] * q["xi"] / math.pi**2 * (1 - math.sqrt(3) / 2)
+    B = q["m"] * q["g"] * q["l_b"] / (inertia * q["l"]) * gain
+    ug = ctrl.options.phi_g_max
+    r1, r2 = float(box[0]), float(box[1])
+    if not (0 < r1 < 1.0 and r2 > 0):
+        raise ConfigError(f"smc_polynomial_model: box = {box!r}; accepted: 0 < phi_max < 1 rad (the Taylor "
+                          "bounds are used below 1 rad), dphi_max > 0")
+    c = q["m"] * q["g"] * q["R_t"] * q["l_b"] / (inertia * q["l"])
+    if form == "exact":
+        a_max = 1 - math.cos(2 * q["xi"] * ug / math.pi)
+        kappas = (-a0 * c, (a_max - a0) * c * math.sin(r1) / r1)
+    else:
+        kappas = (0.0,)
+    vertices = tuple(({(0, 1): r2 / r1}, {(1, 0): (-K / lam + kap) * r1 / r2, (0, 1): -(1 / lam + K)})
+                     for kap in kappas)
+    const = ug * lam * B
+    quad = -(ug * lam * B / 2 + lam * A * r1 / 6) * r1**2
+    lin = {(1, 0): -(lam * A + K) * r1, (0, 1): -(1 + K * lam) * r2}
+    domain = tuple({(0, 0): const, (2, 0): quad, **{k: -sg * v for k, v in lin.items()}} for sg in (1.0, -1.0))
+    domain += ({(0, 0): 1.0, (2, 0): -1.0},)
+    text = ("strip (3.11) inner bound by |sin(phi) - phi| <= r1 phi^2/6, cos(phi) >= 1 - phi^2/2 on |phi| <= r1; "
+            + ("exact (3.5): c sin(phi)(alpha - 0.05) = kappa phi, kappa in [%.5g, %.5g] 1/s^2" % kappas
+               if form == "exact" else "simplified (3.8): closed loop exactly (3.10), no remainder"))
+    return PolynomialModel(vertices, domain, np.array([r1, r2]), text)
 
 
 # ============================================================================ analytic
@@ -236,7 +416,11 @@ def _sampling(system: ClosedLoop, **kw) -> Region:
         rng = np.random.default_rng(int(kw.get("seed", 0)))
         X0 = lo + rng.random((n, system.n)) * (hi - lo)
     XT = simulate_batch(system, X0, t_final, dt)
-    ok = np.all(np.isfinite(XT), axis=1) & (np.max(np.abs(XT - system.equilibrium), axis=1) <= tol)
+    if system.distance is not None:
+        dist = np.array(system.distance.map(XT.shape[0])(XT.T)).ravel()
+    else:
+        dist = np.max(np.abs(XT - system.equilibrium), axis=1)
+    ok = np.all(np.isfinite(XT), axis=1) & (dist <= tol)
     wall = time.perf_counter() - t0
     N = X0.shape[0]
     frac = ok.mean()
@@ -305,8 +489,17 @@ def _lie(V: Poly, f: tuple[Poly, ...]) -> Poly:
     return out
 
 
-def _sos_constraint(cp, p: Poly, n: int, dmin: int, dmax: int):
-    """Gram constraint ``p = z' Q z, Q >= 0`` with z the monomials of degree dmin..dmax."""
+def _sos_constraint(cp, p: Poly, n: int, dmin: int, dmax: int, clip: bool = False):
+    """Gram constraint ``p = z' Q z, Q >= 0`` with z the monomials of degree dmin..dmax.
+
+    ``clip``: dmax is clipped to half the degree of ``p`` (its terms that are not a numeric 0). A
+    Gram row of a higher monomial has a zero diagonal: the feasible set is the same, but no Q is
+    strictly positive definite, so no Gram margin exists. Unclipped is kept for exact polynomial
+    systems (it is what the Van der Pol reference results were computed with).
+    """
+    live = [sum(k) for k, v in p.items() if not (isinstance(v, (int, float, np.floating)) and v == 0)]
+    if clip and live:
+        dmax = max(dmin, min(dmax, (max(live) + 1) // 2))
     z = _monomials(n, dmin, dmax)
     Q = cp.Variable((len(z), len(z)), PSD=True)
     pairs: dict = {}
@@ -378,45 +571,76 @@ def _solve(prob, solver: str) -> str:
 
 
 class _SOSProblem:
-    """The ROA SOS conditions for ``xdot = f(x)`` (polynomial) and ``V`` of even degree.
+    """The ROA SOS conditions for a polytopic polynomial model and ``V`` of even degree.
 
-    Decrease on the level set ``{V <= r}`` by the S-procedure:
-    ``-Vdot - eps |x|^2 + L (V - r)`` SOS with ``L = z_L' Q_L z_L`` SOS (monomials of degree 1..l/2,
-    so L(0) = 0 as the identity at x = 0 requires), and positivity ``V - eps |x|^2`` SOS.
+    For every vertex field ``f_k`` the decrease on ``{V <= r}`` by the S-procedure:
+    ``-grad V . f_k - eps |x|^2 + L_k (V - r)`` SOS with ``L_k = z_L' Q_L z_L`` SOS (monomials of
+    degree 1..l/2, so L_k(0) = 0 as the identity at x = 0 requires). For every domain polynomial
+    ``g_j`` the containment ``{V <= r} in {g_j >= 0}``: ``g_j - s_j (r - V)`` SOS, ``s_j >= 0``
+    a constant. Positivity: ``V - eps |x|^2`` SOS. Since ``f(x)`` lies in the convex hull of the
+    ``f_k(x)`` on the domain and ``grad V . f`` is affine in ``f``, these prove
+    ``dV/dt <= -eps |x|^2`` on ``{V <= r}``, hence invariance and convergence.
     """
 
-    def __init__(self, f, n, deg, ldeg, eps, solver):
+    def __init__(self, fs, domain, n, deg, ldeg, eps, solver):
         import cvxpy as cp
 
-        self.cp, self.f, self.n, self.deg, self.eps, self.solver = cp, f, n, deg, eps, solver
+        self.cp, self.fs, self.domain, self.n, self.deg, self.eps, self.solver = (
+            cp, tuple(fs), tuple(domain), n, deg, eps, solver)
+        self.f = self.fs[0]
         self.backoff = 0.9
         self.zL = _monomials(n, 1, ldeg // 2)
-        fdeg = max(sum(k) for fi in f for k in fi)
+        fdeg = max(sum(k) for f in self.fs for fi in f for k in fi)
         self.half = (max(deg + fdeg - 1, ldeg + deg) + 1) // 2
+        gdeg = max([sum(k) for g in self.domain for k in g] + [0])
+        self.ghalf = (max(deg, gdeg) + 1) // 2
         self.xx: Poly = {tuple(2 * int(a == i) for a in range(n)): 1.0 for i in range(n)}
+        self.clip = bool(self.domain)     # Gram bases clipped to the degree (see _sos_constraint)
 
-    def decrease(self, V: Poly, L: Poly, r: float) -> Poly:
-        return _padd(_padd(_neg(_lie(V, self.f)), self.xx, -self.eps), _pmul(L, _padd(V, {(0,) * self.n: r}, -1.0)))
+    def decrease(self, V: Poly, L: Poly, r: float, f=None) -> Poly:
+        f = self.f if f is None else f
+        return _padd(_padd(_neg(_lie(V, f)), self.xx, -self.eps), _pmul(L, _padd(V, {(0,) * self.n: r}, -1.0)))
+
+    def containment(self, V: Poly, s, r: float, g: Poly) -> Poly:
+        """``g - s (r - V)`` (s a scalar, numeric or cvxpy)."""
+        return _padd(g, _pmul({(0,) * self.n: s}, _padd({(0,) * self.n: r}, V, -1.0)), -1.0)
+
+    def _conditions(self, V: Poly, mult, r: float):
+        """(name, polynomial, dmin, dmax) of the level-r conditions for multipliers ``mult = (QLs, ss)``."""
+        QLs, ss = mult
+        out = [(f"decrease[{k}]", self.decrease(V, _gram_poly(QL, self.zL), r, f), 1, self.half)
+               for k, (QL, f) in enumerate(zip(QLs, self.fs))]
+        out += [(f"domain[{j}]", self.containment(V, s, r, g), 0, self.ghalf)
+                for j, (s, g) in enumerate(zip(ss, self.domain))]
+        return out
 
     def multiplier(self, V: Poly, r: float, margin: bool = False):
-        """Q_L (numeric) making the decrease condition SOS at level r, or None. ``margin``: max Gram margin."""
+        """Multipliers ``(Q_L per vertex, s per domain polynomial)`` (numeric) at level r, or None.
+
+        ``margin``: maximize a common lower bound on the Gram eigenvalues (capped at 1e-3).
+        """
         cp = self.cp
-        QL = cp.Variable((len(self.zL), len(self.zL)), PSD=True)
-        Q, z, pairs, cons = _sos_constraint(cp, self.decrease(V, _gram_poly(QL, self.zL), r), self.n, 1, self.half)
+        QLs = [cp.Variable((len(self.zL), len(self.zL)), PSD=True) for _ in self.fs]
+        ss = [cp.Variable(nonneg=True) for _ in self.domain]
+        cons, grams = [], []
+        for _, e, dmin, dmax in self._conditions(V, (QLs, ss), r):
+            Q, z, _, c = _sos_constraint(cp, e, self.n, dmin, dmax, self.clip)
+            cons += c
+            grams.append((Q, len(z)))
         if margin:
             t = cp.Variable()
-            prob = cp.Problem(cp.Maximize(t), cons + [Q >> t * np.eye(len(z)), t <= 1e-3])
+            prob = cp.Problem(cp.Maximize(t), cons + [Q >> t * np.eye(m) for Q, m in grams] + [t <= 1e-3])
         else:
             prob = cp.Problem(cp.Minimize(0), cons)
         if _solve(prob, self.solver) != "optimal":
             return None
         if prob.status != "optimal" or (margin and (prob.value is None or prob.value < -1e-9)):
             return None
-        return QL.value.copy()
+        return [QL.value.copy() for QL in QLs], [max(float(s.value), 0.0) for s in ss]
 
     def rho_step(self, V: Poly, hi_r: float, steps: int = 16):
-        """Largest certified level by bisection on [0, hi_r]: (rho, Q_L at the backed-off level 0.9 rho)."""
-        lo_r, best = 0.0, None
+        """Largest certified level by bisection on [0, hi_r]: (rho, multipliers at the backed-off level)."""
+        top, lo_r, best = hi_r, 0.0, None
         for _ in range(steps):
             r = 0.5 * (lo_r + hi_r)
             if self.multiplier(V, r) is not None:
@@ -424,20 +648,42 @@ class _SOSProblem:
             else:
                 hi_r = r
         if best is None:
-            return None
-        QL = self.multiplier(V, self.backoff * best, margin=True)
-        return (best, QL) if QL is not None else None
+            # the level may lie below the bisection's resolution top / 2^steps (thin domains): search
+            # geometrically down to 1e-12 top, then bisect the decade that brackets it
+            hi_r = top / 2**steps
+            while best is None and hi_r > 1e-12 * top:
+                r = hi_r / 10
+                if self.multiplier(V, r) is not None:
+                    lo_r, best = r, r
+                else:
+                    hi_r = r
+            if best is None:
+                return None
+            for _ in range(steps):
+                r = 0.5 * (lo_r + hi_r)
+                if self.multiplier(V, r) is not None:
+                    lo_r, best = r, r
+                else:
+                    hi_r = r
+        mult = self.multiplier(V, self.backoff * best, margin=True)
+        return (best, mult) if mult is not None else None
 
-    def v_step(self, QL, points: np.ndarray):
-        """New V (level 1) with L fixed: minimize the mean of V over ``points`` (pushes {V <= 1} out)."""
+    def v_step(self, mult, points: np.ndarray, level: float = 1.0):
+        """New V (level 1) with the multipliers fixed: minimize the mean of V over ``points``.
+
+        ``mult`` are the multipliers found at ``level`` for the current V; ``V / level`` has level 1
+        with the same ``L_k`` (and a weaker eps term) and the domain multipliers ``s_j * level``.
+        """
         cp = self.cp
+        mult = (mult[0], [s * level for s in mult[1]])
         mons = _monomials(self.n, 2, self.deg)
         c = cp.Variable(len(mons))
         Vp: Poly = {m: c[i] for i, m in enumerate(mons)}
-        _, _, _, c1 = _sos_constraint(cp, _padd(Vp, self.xx, -self.eps), self.n, 1, self.deg // 2)
-        _, _, _, c2 = _sos_constraint(cp, self.decrease(Vp, _gram_poly(QL, self.zL), 1.0), self.n, 1, self.half)
+        _, _, _, cons = _sos_constraint(cp, _padd(Vp, self.xx, -self.eps), self.n, 1, self.deg // 2, self.clip)
+        for _, e, dmin, dmax in self._conditions(Vp, mult, 1.0):
+            cons += _sos_constraint(cp, e, self.n, dmin, dmax, self.clip)[3]
         Mon = np.array([np.prod(points ** np.array(m), axis=1) for m in mons]).T
-        prob = cp.Problem(cp.Minimize(cp.sum(Mon @ c) / len(points)), c1 + c2)
+        prob = cp.Problem(cp.Minimize(cp.sum(Mon @ c) / len(points)), cons)
         if _solve(prob, self.solver) != "optimal":
             return None
         if prob.status != "optimal":
@@ -448,32 +694,48 @@ class _SOSProblem:
         """A-posteriori check at level r: Gram matrices with maximal margin, their eigenvalues and residuals."""
         cp = self.cp
         out = {}
-        QL = self.multiplier(V, r, margin=True)
-        if QL is None:
+        mult = self.multiplier(V, r, margin=True)
+        if mult is None:
             return {"decrease": {"passed": False, "reason": "no multiplier with a positive Gram margin"},
                     "positivity": {"passed": False}}
-        QL = 0.5 * (QL + QL.T)
-        lamL = float(np.linalg.eigvalsh(QL).min()) if QL.size else 0.0
-        for name, e, dmax in (("positivity", _padd(V, self.xx, -self.eps), self.deg // 2),
-                              ("decrease", self.decrease(V, _gram_poly(QL, self.zL), r), self.half)):
-            Q, z, pairs, cons = _sos_constraint(cp, e, self.n, 1, dmax)
+        QLs, ss = mult
+        QLs = [0.5 * (QL + QL.T) for QL in QLs]
+        conds = [("positivity", _padd(V, self.xx, -self.eps), 1, self.deg // 2)]
+        conds += self._conditions(V, (QLs, ss), r)
+        for name, e, dmin, dmax in conds:
+            if len(self.fs) == 1 and name == "decrease[0]":
+                name = "decrease"                                   # the single-field key of earlier versions
+            Q, z, pairs, cons = _sos_constraint(cp, e, self.n, dmin, dmax, self.clip)
             t = cp.Variable()
             prob = cp.Problem(cp.Maximize(t), cons + [Q >> t * np.eye(len(z)), t <= 1.0])
             _solve(prob, self.solver)
             out[name] = _check_gram(e, Q.value, z, pairs) if Q.value is not None else {"passed": False}
-        # the multiplier must be PSD too (it is used as given: rounding of Q_L only moves the identity,
-        # which the decrease residual above already measures)
+        # the multipliers are used as given (rounding of Q_L or s only moves the identity, which the
+        # residuals above measure); they must be PSD / nonnegative themselves
+        lamL = min([float(np.linalg.eigvalsh(QL).min()) if QL.size else 0.0 for QL in QLs])
         out["multiplier"] = {"lambda_min": lamL, "passed": bool(lamL >= -1e-12)}
+        if ss:
+            out["domain_multipliers"] = {"s": [float(s) for s in ss], "passed": bool(min(ss) >= 0)}
         return out
 
 
+def _polynomial_model(system: ClosedLoop) -> PolynomialModel:
+    if system.polynomial_model is not None:
+        return system.polynomial_model
+    if system.polynomial is not None:
+        return PolynomialModel((tuple(system.polynomial),), (), np.ones(system.n),
+                               "exact polynomial right-hand side; no remainder")
+    raise ModelError(
+        f"estimate_region(method='sos'): system {system.name!r} is not polynomial (no `polynomial` "
+        "right-hand side and no `polynomial_model`); accepted: a ClosedLoop with an exact polynomial f, or "
+        "a PolynomialModel (recast or Taylor model with a stated, bounded remainder), e.g. "
+        "smc_closed_loop(..., polynomialize=True)")
+
+
 def _sos(system: ClosedLoop, **kw) -> Region:
-    if system.polynomial is None:
-        raise ModelError(
-            f"estimate_region(method='sos'): system {system.name!r} is not polynomial (no `polynomial` "
-            "right-hand side); accepted: a ClosedLoop with an exact polynomial f, e.g. after recasting or a "
-            "Taylor model with a stated remainder")
-    _check_kw("sos", kw, {"degree", "multiplier_degree", "iterations", "solver", "eps", "n_area", "grow", "backoff"})
+    pm = _polynomial_model(system)
+    _check_kw("sos", kw, {"degree", "multiplier_degree", "iterations", "solver", "eps", "n_area", "grow", "backoff",
+                       "v_grid"})
     deg = int(kw.get("degree", 4))
     if deg < 2 or deg % 2:
         raise ConfigError(f"sos: degree = {deg}; accepted: even >= 2")
@@ -484,13 +746,15 @@ def _sos(system: ClosedLoop, **kw) -> Region:
     solver = kw.get("solver", "CLARABEL")
     eps = float(kw.get("eps", 1e-4))
     grow = float(kw.get("grow", 3.0))
-    n, f = system.n, system.polynomial
+    n = system.n
+    scale = np.asarray(pm.scale, dtype=float)
     t0 = time.perf_counter()
     A = np.zeros((n, n))
-    for i, fi in enumerate(f):
-        for k, v in fi.items():
-            if sum(k) == 1:
-                A[i, k.index(1)] = v
+    for f in pm.vertices:
+        for i, fi in enumerate(f):
+            for k, v in fi.items():
+                if sum(k) == 1:
+                    A[i, k.index(1)] += v / len(pm.vertices)
     from scipy.linalg import solve_continuous_lyapunov
 
     if np.max(np.linalg.eigvals(A).real) >= 0:
@@ -498,27 +762,45 @@ def _sos(system: ClosedLoop, **kw) -> Region:
                          "no quadratic start for the V search")
     unit = [tuple(int(a == i) for a in range(n)) for i in range(n)]          # x_1 .. x_n in variable order
     V = _gram_poly(solve_continuous_lyapunov(A.T, -np.eye(n)), unit)          # linearization's quadratic
-    sp = _SOSProblem(f, n, deg, ldeg, eps, solver)
-    sp.backoff = float(kw.get("backoff", 0.9))
     lo, hi = system.box
-    best = sp.rho_step(V, 10.0 * max(1.0, max(abs(v) for v in V.values())))
+    n_v = int(kw.get("v_grid", 41))       # grid per axis whose points inside grow*level the V-step pushes out
+    G = np.array(list(itertools.product(*[np.linspace(lo[a], hi[a], n_v) for a in range(n)]))) / scale
+    backoff = float(kw.get("backoff", 0.9))
+
+    def search(V, d, ld):
+        sp = _SOSProblem(pm.vertices, pm.domain, n, d, ld, eps, solver)
+        sp.backoff = backoff
+        best = sp.rho_step(V, 10.0 * max(1.0, max(abs(v) for v in V.values())))
+        if best is None:
+            return sp, V, None, []
+        history = [best[0]]
+        for _ in range(iters):
+            rho, mult = best
+            level = sp.backoff * rho
+            S = G[_peval(V, G) <= grow * level]
+            Vn = sp.v_step(mult, S, level) if len(S) else None
+            if Vn is None:
+                break
+            # V-step's V is normalized to level 1 for the multipliers of level backoff*rho; rho_step re-levels it
+            nb = sp.rho_step(Vn, 4.0)
+            if nb is None:
+                break
+            V, best = Vn, nb
+            history.append(best[0])
+        return sp, V, best, history
+
+    sp, V, best, history = search(V, deg, ldeg)
+    start = "linearization's quadratic"
+    if best is None and deg > 2:
+        # thin domains: the linearization's V may have no level the higher-degree programs solve
+        # accurately; start instead from the searched quadratic V, normalized to level 1
+        _, V2, b2, h2 = search(V, 2, 2)
+        if b2 is not None:
+            V2 = {k: v / b2[0] for k, v in V2.items()}
+            sp, V, best, history = search(V2, deg, ldeg)
+            history, start = h2 + history, "searched quadratic (degree 2, then degree %d)" % deg
     if best is None:
-        raise SolverError("sos: no feasible level set for the linearization's quadratic V")
-    history = [best[0]]
-    G = np.array(list(itertools.product(*[np.linspace(lo[a], hi[a], 41) for a in range(n)])))
-    for _ in range(iters):
-        rho, QL = best
-        level = sp.backoff * rho
-        S = G[_peval(V, G) <= grow * level]
-        Vn = sp.v_step(QL * 1.0, S) if len(S) else None
-        if Vn is None:
-            break
-        # V-step's V is normalized to level 1 for the multiplier of level backoff*rho; rho_step re-levels it
-        nb = sp.rho_step(Vn, 4.0)
-        if nb is None:
-            break
-        V, best = Vn, nb
-        history.append(best[0])
+        raise SolverError(f"sos: no feasible level set for the {start} V")
     # certify at the largest of a few backed-off levels whose check passes
     for frac in (0.99, 0.97, 0.95, 0.9, 0.8):
         rho_c = frac * best[0]
@@ -529,22 +811,34 @@ def _sos(system: ClosedLoop, **kw) -> Region:
     wall = time.perf_counter() - t0
 
     def member(X):
-        X = np.atleast_2d(np.asarray(X, dtype=float))
-        return _peval(V, X) <= rho_c
+        X = np.atleast_2d(np.asarray(X, dtype=float)) / scale
+        ok = _peval(V, X) <= rho_c
+        # the model (and so the certificate) only speaks for its domain; the level set is inside it
+        for g in pm.domain:
+            ok &= _peval(g, X) >= 0
+        return ok
 
     n_area = int(kw.get("n_area", 401))
     area, _, _, bnd = _grid_area(member, lo, hi, n_area) if n == 2 else (float("nan"), None, None, np.zeros((0, n)))
     stats = {"degree": deg, "multiplier_degree": ldeg, "rho": rho_c, "rho_history": [float(h) for h in history],
-             "V": {str(k): v for k, v in V.items()}, "checks": checks, "solver": solver, "eps": eps}
+             "V": {str(k): v for k, v in V.items()}, "checks": checks, "solver": solver, "eps": eps,
+             "coordinates": "x / scale" if np.any(scale != 1) else "x", "scale": scale.tolist(),
+             "n_vertices": len(pm.vertices), "n_domain": len(pm.domain), "remainder": pm.remainder,
+             "start": start}
     return Region("sos", system.name, member, bnd, area, certified, stats, wall)
-
 
 # ============================================================================ reachability
 def _reachability(system: ClosedLoop, **kw) -> Region:
     if system.open_loop is None:
         raise ConfigError(f"estimate_region(method='reachability'): system {system.name!r} has no open-loop "
                           "model with inputs; accepted: a ClosedLoop with open_loop=(Model, p)")
-    _check_kw("reachability", kw, {"n_rays", "horizon", "intervals", "tol", "bisections"})
+    _check_kw("reachability", kw, {"n_rays", "horizon", "intervals", "tol", "bisections", "approach"})
+    approach = kw.get("approach", "ocp")
+    if approach == "ocp":
+        return _reachability_ocp(system, **{k: v for k, v in kw.items() if k not in ("approach", "bisections",
+                                                                                       "tol")})
+    if approach != "bisection":
+        raise ConfigError(f"reachability: approach = {approach!r}; accepted: 'bisection', 'ocp'")
     model, p = system.open_loop
     n_rays = int(kw.get("n_rays", 48))
     T, N = float(kw.get("horizon", 8.0)), int(kw.get("intervals", 40))
@@ -607,6 +901,67 @@ def _reachability(system: ClosedLoop, **kw) -> Region:
     return Region("reachability", system.name, member, pts, area, False, stats, wall)
 
 
+def _reachability_ocp(system: ClosedLoop, **kw) -> Region:
+    """Maximal region by one OCP per ray with the shared OCP layer (`singletrack.ocp.OCP`).
+
+    For a ray ``x0 = r d`` (d reaching the box edge at r = 1) the OCP is
+    ``max r  s.t.  xdot = f(x, u, p), u in the Model bounds, x(0) = r d, 0 <= r <= 1, x(T) = 0``,
+    written as the boundary constraints ``d_perp . x(0) = 0`` (on the ray) and
+    ``0 <= d . x(0) / |d|^2 <= 1`` with the Mayer cost ``-d . x(0) / |d|^2`` (Radau collocation,
+    Ipopt). A small control-energy term ``1e-6 int |u|^2`` makes the optimal control unique.
+    The polygon through the per-ray optima is the region; a failed OCP leaves its ray at r = 0
+    (counted in the statistics).
+    """
+    from singletrack.ocp.ocp import OCP
+    from singletrack.ocp.transcription import TranscriptionOptions
+
+    model, p = system.open_loop
+    if system.n != 2:
+        raise ConfigError(f"reachability(approach='ocp'): system {system.name!r} has n = {system.n}; accepted: 2 "
+                          "(rays in the plane)")
+    n_rays = int(kw.get("n_rays", 48))
+    T, N = float(kw.get("horizon", 8.0)), int(kw.get("intervals", 40))
+    lo, hi = system.box
+    names = system.state_names
+    t0 = time.perf_counter()
+    pts, status, iters = [], [], []
+    for th in np.linspace(0, 2 * np.pi, n_rays, endpoint=False):
+        d = np.array([math.cos(th), math.sin(th)]) * hi
+        d = d / np.max(np.abs(d) / hi)                                  # on the box edge
+        dn = d / float(d @ d)
+        ocp = OCP(model, N, final_time=T, p=p, transcription=TranscriptionOptions(method="radau", degree=3),
+                  x_scale=dict(zip(names, hi)))
+        ocp.set_state_bounds(**{nm: (-10 * h, 10 * h) for nm, h in zip(names, hi)})
+        ocp.fix_final(**{nm: 0.0 for nm in names})
+        # on the ray: the cross product of d and x(0), both in box-scaled coordinates, vanishes
+        ocp.add_boundary_constraint(lambda x0, xT, TT: ca.vertcat(
+            d[0] / hi[0] * x0[1] / hi[1] - d[1] / hi[1] * x0[0] / hi[0], ca.dot(ca.DM(dn), x0)),
+            [0.0, 0.0], [0.0, 1.0], name="ray")
+        ocp.set_mayer(lambda x0, xT, TT: -ca.dot(ca.DM(dn), x0))
+        ocp.set_lagrange(lambda x, u, pp: 1e-6 * ca.sumsqr(u))
+        res = ocp.solve("ipopt", {"max_iter": 500, "tol": 1e-9})
+        r = float(dn @ res.x[0]) if res.success else 0.0
+        status.append(res.status.value)
+        iters.append(int(res.iterations))
+        pts.append(max(r, 0.0) * d)
+    wall = time.perf_counter() - t0
+    pts = np.array(pts)
+    area = float(0.5 * abs(np.dot(pts[:, 0], np.roll(pts[:, 1], -1)) - np.dot(pts[:, 1], np.roll(pts[:, 0], -1))))
+    from matplotlib.path import Path
+
+    poly = Path(pts)
+
+    def member(Xq):
+        Xq = np.atleast_2d(np.asarray(Xq, dtype=float))
+        return poly.contains_points(Xq)
+
+    stats = {"n_rays": n_rays, "horizon": T, "intervals": N, "approach": "ocp",
+             "statuses": {s_: status.count(s_) for s_ in set(status)}, "iterations_total": int(sum(iters)),
+             "note": "star-shaped polygon through per-ray max-radius OCPs (singletrack.ocp.OCP, Radau 3, Ipopt) "
+                     "with u in the model bounds and x(T) = 0"}
+    return Region("reachability", system.name, member, pts, area, False, stats, wall)
+
+
 def estimate_region(system: ClosedLoop, method: Literal["analytic", "sampling", "sos", "reachability"] = "sampling",
                     **options: Any) -> Region:
     """Estimate the domain of attraction of ``system`` by ``method``.
@@ -618,7 +973,9 @@ def estimate_region(system: ClosedLoop, method: Literal["analytic", "sampling", 
     **options
         analytic: ``n_grid``; sampling: ``n``, ``grid``, ``t_final`` (s), ``dt`` (s), ``tol``, ``seed``;
         sos: ``degree`` (even), ``iterations``, ``solver``, ``eps``, ``n_area``;
-        reachability: ``n_rays``, ``horizon`` (s), ``intervals``, ``tol``, ``bisections``.
+        reachability: ``approach`` ("ocp": one max-radius OCP per ray on `singletrack.ocp.OCP`, default;
+        "bisection": bisection per ray with a min-energy Opti feasibility problem), ``n_rays``,
+        ``horizon`` (s), ``intervals``, ``tol`` and ``bisections`` (bisection only).
         Unknown options raise `ConfigError`.
 
     Returns

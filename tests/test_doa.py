@@ -108,10 +108,23 @@ def _saturated_equilibrium():
 def test_maximal_region_at_zero_rate_is_the_saturated_equilibrium():
     phi_e = _saturated_equilibrium()
     cl = smc_closed_loop(box=(math.radians(3), 0.1))
-    r = estimate_region(cl, "reachability", n_rays=2, bisections=12)
+    r = estimate_region(cl, "reachability", n_rays=2, bisections=12, approach="bisection")
     # bisection on [0, 3 deg] with 12 halvings resolves 7e-4 deg; horizon 8 s >> 1/sqrt(a) = 0.27 s
     assert abs(r.boundary[0, 0] - phi_e) < math.radians(2e-3)
     assert abs(r.boundary[1, 0] + phi_e) < math.radians(2e-3)
+
+
+def test_maximal_region_by_ocp_layer_at_zero_rate():
+    phi_e = _saturated_equilibrium()
+    cl = smc_closed_loop(box=(math.radians(3), 0.1))
+    r = estimate_region(cl, "reachability", n_rays=2, approach="ocp")
+    assert r.statistics["statuses"] == {"solved": 2}
+    # the escape from near phi_e at rate sqrt(a) ~ 3.7/s within 8 s costs exp(-29) in radius; what is left
+    # is the Radau-3 discretization of 40 intervals (measured 1e-6 deg), bounded here by 1e-4 deg
+    assert abs(r.boundary[0, 0] - phi_e) < math.radians(1e-4)
+    assert abs(r.boundary[1, 0] + phi_e) < math.radians(1e-4)
+    with pytest.raises(ConfigError, match="approach"):
+        estimate_region(cl, "reachability", approach="hjb")
 
 
 def test_smc_doa_at_zero_rate_reaches_the_maximal_bound():
@@ -121,3 +134,57 @@ def test_smc_doa_at_zero_rate_reaches_the_maximal_bound():
     XT = simulate_batch(cl, X0, 10.0, 1e-3)
     conv = np.max(np.abs(XT), axis=1) < 1e-4
     assert conv[0] and not conv[1]  # 1 % either side of the analytic bound
+
+
+def _strip_invariant_points(cl, P, t_final=10.0):
+    """Points of P whose (3.10) trajectory (the closed loop while unsaturated, solved by expm) never
+    leaves the strip (3.11): exactly where the strip's assumption "phi_g stays unsaturated" holds."""
+    from scipy.linalg import expm
+
+    K, lam = cl.info["K"], cl.info["lam"]
+    A = np.array([[0.0, 1.0], [-K / lam, -(1 / lam + K)]])
+    strip = estimate_region(cl, "analytic", n_grid=11)
+    ok = np.ones(len(P), dtype=bool)
+    # dense while the fast mode -K decays (1/K = 0.05 s), then coarse along the slow mode -1/lam
+    for t in np.r_[np.linspace(0, 0.5, 101), np.linspace(0.6, t_final, 95)]:
+        ok &= strip.contains(P @ expm(A * t).T)
+    return ok
+
+
+def test_smc_doa_contains_strip_wherever_its_assumption_holds():
+    cl = smc_closed_loop(K=20, lam=1.0, form="simplified", box=(math.radians(3), 0.1))
+    g = np.linspace(-math.radians(3), math.radians(3), 61)
+    h = np.linspace(-0.1, 0.1, 61)
+    P = np.array([(a, b) for a in g for b in h])
+    keep = _strip_invariant_points(cl, P)
+    assert keep.sum() > 50  # the invariant part of the strip is not empty
+    XT = simulate_batch(cl, P[keep], 8.0, 2e-3)
+    # on (3.8) the unsaturated closed loop is exactly the linear (3.10): |x| <= 0.1 decays to 1e-4 by exp(-t)
+    # in 6.9 s < 8 s
+    assert np.all(np.max(np.abs(XT), axis=1) < 1e-4)
+
+
+# the exact-model case takes ~12 s (two vertex fields); bench/doa.py runs it too
+@pytest.mark.parametrize("form", ["simplified", pytest.param("exact", marks=pytest.mark.slow)])
+def test_bicycle_sos_certificate_inside_strip_and_sampled_doa(form):
+    box = (math.radians(3), 0.1)
+    cl = smc_closed_loop(K=20, lam=1.0, form=form, box=box, polynomialize=True)
+    r = estimate_region(cl, "sos", degree=2, iterations=3)
+    assert r.certified
+    assert all(c["passed"] for c in r.statistics["checks"].values())  # eigenvalues and residuals, a posteriori
+    g = np.linspace(-box[0], box[0], 81)
+    h = np.linspace(-box[1], box[1], 81)
+    P = np.array([(a, b) for a in g for b in h])
+    ins = r.contains(P)
+    assert ins.sum() > 20  # a non-trivial region (about 2 % of the box)
+    # certified => in the strip (the model's domain) and converging in simulation of the true closed loop
+    assert np.all(estimate_region(cl, "analytic", n_grid=11).contains(P[ins]))
+    XT = simulate_batch(cl, P[ins], 8.0, 2e-3)
+    assert np.all(np.max(np.abs(XT), axis=1) < 1e-4)  # same criterion as the Fig. 3.4 sampling
+    # ... and inside the part of the strip where (3.10) holds for all time (an independent, linear check)
+    assert np.all(_strip_invariant_points(cl, P[ins]))
+
+
+def test_sos_without_polynomialization_names_the_way_out():
+    with pytest.raises(ModelError, match="polynomialize=True"):
+        estimate_region(smc_closed_loop(form="exact"), "sos")
