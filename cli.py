@@ -8,6 +8,7 @@ compare      NMPC vs EIC vs velocity field on the eight scenarios, with a robust
 topp         time-optimal speed profile along a path (reachability, SOCP, toppra)
 contact      Ch.4 tire-road contact: stick-slip maps and stresses
 maneuver     minimum-time maneuver OCPs (direct collocation)
+estimate     Ch.5 rider-bicycle pose estimation (EKF vs strapdown) on synthetic rides
 doa          domains of attraction of the balance controllers (analytic, sampling, SOS, reachability)
 params     print a parameter set with units and sources
 whipple    eigenvalues and critical speeds of the Meijaard 2007 benchmark bicycle
@@ -144,6 +145,17 @@ def build_parser() -> argparse.ArgumentParser:
     doa.add_argument("--K", type=_positive("--K"), default=20.0, help="SMC gain of (3.9)")
     doa.add_argument("--lam", type=_positive("--lam"), default=1.0, help="SMC surface slope of (3.9)")
     doa.add_argument("--out", type=Path, default=Path("results") / "doa", metavar="DIR")
+
+    est = sub.add_parser("estimate", help="Ch.5 rider trunk and bicycle roll estimation (EKF) on a synthetic ride",
+                         description="Simulates a 2-minute ride with known truth and its 50 Hz IMU, seat and load-cell "
+                                     "measurements, runs the EKF of section 5.3 and a strapdown baseline; writes "
+                                     "estimates.nc, figures and metrics.json.")
+    est.add_argument("--scenario", choices=["indoor-circle", "outdoor"], default="indoor-circle")
+    est.add_argument("--style", choices=["mild", "aggressive"], default="mild", help="rider trunk motion")
+    est.add_argument("--bias-model", dest="bias_model", choices=["on", "off"], default="on",
+                     help="random-walk gyro bias states (5.15) in the filter (default: %(default)s)")
+    est.add_argument("--seed", type=int, default=0, help="ride and noise seed (default: %(default)s)")
+    est.add_argument("--out", type=Path, default=Path("results") / "estimate", metavar="DIR")
 
     par = sub.add_parser("params", help="print a parameter set with units and sources")
     par.add_argument("name", help="motorcycle, coupled_tire, bikebot, psecr, beam_spring, rider_sensing, rider_bicycle")
@@ -284,12 +296,14 @@ def main(argv: list[str] | None = None) -> int:
     from singletrack.analysis.compare_report import compare_cli
     from singletrack.analysis.contact_report import contact_cli
     from singletrack.analysis.doa_report import doa_cli
+    from singletrack.analysis.estimate_report import estimate_cli
     from singletrack.analysis.maneuver_report import maneuver_cli
     from singletrack.analysis.topp_report import topp_cli
 
     handlers = {"simulate": _simulate, "closed-loop": _closed_loop, "params": _params, "whipple": _whipple,
                 "topp": topp_cli, "contact": contact_cli, "doa": doa_cli,
-                "maneuver": maneuver_cli, "compare": compare_cli}
+                "maneuver": maneuver_cli, "compare": compare_cli,
+                "estimate": estimate_cli}
     try:
         return handlers[args.command](args)
     except SingletrackError as exc:

@@ -44,6 +44,7 @@ def test_open_loop_steer_step_capsizes_and_is_reported(tmp_path):
     (["params", "nope"], "nope"),
     (["frobnicate"], "frobnicate"),
     (["compare", "--scenario", "moon"], "--scenario"),
+    (["estimate", "--bias-model", "maybe"], "--bias-model"),
 ])
 def test_bad_arguments_give_one_line_and_status_2(argv, fragment, capsys, tmp_path):
     with pytest.raises(SystemExit) as exc_info:
@@ -63,7 +64,7 @@ def test_module_entry_point_reports_without_traceback():
 
 def test_every_command_has_help(capsys):
     for argv in (["--help"], ["simulate", "--help"], ["params", "--help"], ["whipple", "--help"],
-                 ["compare", "--help"]):
+                 ["compare", "--help"], ["estimate", "--help"]):
         with pytest.raises(SystemExit) as exc_info:
             main(argv)
         assert exc_info.value.code == 0
