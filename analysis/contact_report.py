@@ -1,4 +1,5 @@
-"""Figures of Ch.4 from the contact models: Figs 4.13 and 4.15-4.18.
+"""Figures of Ch.4 from the contact models: Figs 4.13 and 4.15-4.18, and the tilted
+P_n of Remark 4.2 (``fig_remark_4_2_tilt``).
 
 ``contact_cli(args)`` is the entry point of ``singletrack contact``; ``args`` has
 ``fx`` (list of F_fx, N), ``fy`` (list of F_fy, N), ``out`` (directory) and
@@ -15,7 +16,7 @@ import numpy as np
 from singletrack.analysis.io import save_json
 from singletrack.analysis.plots import save_figure
 from singletrack.models.contact.beam_spring import beam_network, network_loads, solve_beam_spring
-from singletrack.models.contact.pressure import fourier_michell, normal_pressure, patch_radii
+from singletrack.models.contact.pressure import fourier_michell, normal_pressure, patch_radii, tilted_pressure
 from singletrack.models.params import load_params
 
 __all__ = ["contact_cli", "centre_line", "build_network"]
@@ -24,13 +25,17 @@ FZ = 267.0
 P_AIR = 69e3
 
 
-def build_network(rho: float | None = None):
+def build_network(rho: float | None = None, kappa: float = 0.0):
     """Dissertation case (Table 4.2, F_z = 267 N, P_air = 69 kPa); ``rho`` overrides R_i/R_o
-    of the pressure model only (Fig. 4.18)."""
+    of the pressure model only (Fig. 4.18); ``kappa`` tilts P_n toward the leading edge
+    (Remark 4.2, :func:`~singletrack.models.contact.pressure.tilted_pressure`)."""
     p = load_params("beam_spring")
     Lx, Ly = patch_radii(P_AIR, FZ)
     fm = fourier_michell(Lx, p.R_o, h=p.h) if rho is None else fourier_michell(Lx, p.R_o, rho=rho)
-    return beam_network(Lx, Ly, normal_pressure(Lx, Ly, FZ, fm), params=p, Fz=FZ), fm
+    pn = normal_pressure(Lx, Ly, FZ, fm)
+    if kappa:
+        pn = tilted_pressure(pn, Lx, kappa)
+    return beam_network(Lx, Ly, pn, params=p, Fz=FZ), fm
 
 
 def centre_line(net, sol, Ff, bending_sign="printed"):
@@ -138,6 +143,25 @@ def contact_cli(args) -> int:
     ax.set_ylabel("P_n / int P_n dx (1/m); dashed: -sigma_rr only")
     ax.legend(fontsize=7)
     save_figure(fig, out / "fig_4_13_pressure.png")
+    plt.close(fig)
+    # Remark 4.2: P_n tilted toward the leading edge; where do the last stick beams sit?
+    kappas = (0.0, 0.2)
+    fig, axs = plt.subplots(1, len(kappas), figsize=(4.5 * len(kappas), 3.4), squeeze=False)
+    summary["tilt_170N"] = {}
+    for ax, kap in zip(axs[0], kappas):
+        nk, _ = build_network(kappa=kap)
+        s = solve_beam_spring(nk, [170.0, 0.0], bending_sign=sign)
+        c = nk.centers * 100
+        ax.plot(nk.Lx * 100 * np.cos(t), nk.Ly * 100 * np.sin(t), "k-", lw=0.8)
+        ax.plot(c[~s.stick, 0], c[~s.stick, 1], "r.", ms=2)
+        ax.plot(c[s.stick, 0], c[s.stick, 1], "bo", ms=3)
+        cx = float(nk.centers[s.stick, 0].mean() / nk.Lx) if s.stick.any() else None
+        ax.set_title(f"kappa = {kap:g}, F_fx = 170 N: stick centroid x/L_x = {cx:.3f}" if cx is not None
+                     else f"kappa = {kap:g}: full slip", fontsize=8)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (cm), leading edge at x > 0")
+        summary["tilt_170N"][str(kap)] = dict(n_stick=int(s.stick.sum()), stick_centroid_x_over_Lx=cx)
+    save_figure(fig, out / "fig_remark_4_2_tilt.png")
     plt.close(fig)
     save_json(summary, out / "contact_summary.json")
     return 0

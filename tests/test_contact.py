@@ -8,7 +8,8 @@ import pytest
 
 from singletrack.errors import ConfigError
 from singletrack.models.contact.beam_spring import (
-    Algorithm1Options, algorithm1, beam_network, network_loads, solve_beam_spring)
+    Algorithm1Options, algorithm1, beam_network, network_kkt, network_loads, solve_beam_spring)
+from singletrack.models.contact.cg import grid_compliance, pk_cg_box
 from singletrack.models.contact.pressure import (
     fourier_michell, normal_pressure, patch_geometry, patch_radii)
 from singletrack.models.contact.psecr import (
@@ -49,8 +50,28 @@ def test_total_force_balance(net):
         assert np.all(np.linalg.norm(s.f, axis=1) <= net.mu * net.fz * (1 + 1e-6))
 
 
+def _onset_force(net):
+    """Smallest F_fx at which the all-stick state w = 0, f = -g stops being admissible.
+
+    While every |g_i| <= mu f_z,i, w = 0 satisfies the KKT conditions exactly, so
+    the first slip is where max_i |g_i(F)|/(mu f_z,i) reaches 1 (a scalar root)."""
+    from scipy.optimize import brentq
+
+    glim = net.mu * net.fz
+
+    def ratio(F):
+        f_b, f_dP, _ = network_loads(net, [F, 0.0])
+        return np.max(np.linalg.norm(f_b + f_dP, axis=1) / glim) - 1.0
+
+    return brentq(ratio, 1.0, net.mu * net.fz.sum() * 0.99, xtol=1e-12), ratio
+
+
 def test_slip_starts_on_boundary(net):
-    s = solve_beam_spring(net, [30.0, 0.0])
+    F0, ratio = _onset_force(net)
+    below = solve_beam_spring(net, [0.99 * F0, 0.0])
+    assert below.stick.all()  # all-stick is the exact solution below the onset
+    assert below.kkt_residual < 1e-10  # certified by the KKT polish
+    s = solve_beam_spring(net, [1.02 * F0, 0.0])
     slip = ~s.stick
     assert slip.any()
     assert np.all(net.boundary[slip])  # first slip only on dP (Sec. 4.5.4)
@@ -118,6 +139,113 @@ def test_qp_vs_algorithm1(net, alg1):
         assert np.allclose(np.linalg.norm(s.f[slip], axis=1), glim[slip], rtol=1e-4)
 
 
+def test_qp_is_kkt_point_and_algorithm1_fixed_point(net, alg1):
+    """The 12-beam difference at 89 N: both states are fixed points of Algorithm 1,
+    only the QP's satisfies maximum dissipation (slip opposite friction)."""
+    for k, F in enumerate((44.5, 89.0)):
+        s = solve_beam_spring(net, [F, 0.0])
+        q = network_kkt(net, [F, 0.0], s.w, s.f, s.stick)
+        scale = (net.mu * net.fz).max()
+        # QP: every KKT condition to rounding (1e-12 of the largest friction limit)
+        assert q.equilibrium < 1e-12 * scale and q.coulomb_excess < 1e-12 * scale
+        assert q.stick_slip == 0.0 and q.slip_saturation < 1e-12 * scale
+        assert np.nanmax(q.misalignment) < 1e-6  # rad; Newton-polished to ~1e-8
+        # ... and it is a fixed point of the printed Algorithm 1: one sweep, nothing moves
+        r = algorithm1(net, [F], options=Algorithm1Options(dF=F, E_thresh=1e-11), initial=(s.w, s.stick))
+        assert r.sweeps[0] == 1 and np.array_equal(r.stick[0], s.stick)
+        assert np.abs(r.w[0] - s.w).max() < 1e-11  # below E_thresh
+        # Algorithm 1's own fixed point: balanced and saturated, but not aligned
+        a = network_kkt(net, [F, 0.0], alg1.w[k], alg1.f[k], alg1.stick[k])
+        assert a.coulomb_excess < 1e-12 * scale
+        assert a.equilibrium < 1e-4  # N: stopped on the step size E_thresh (k_e E_thresh ~ 1e-6 N/step)
+        assert np.nanmax(a.misalignment) > np.radians(5)  # measured 8.4 and 15.5 deg
+        assert a.energy > q.energy  # the QP state is the unique minimiser of J
+
+
+@pytest.mark.slow
+def test_aligned_flow_algorithm1_reproduces_qp(net):
+    # Algorithm 1 with the maximum-dissipation slip rule is projected block Gauss-Seidel
+    # on the same convex problem: identical stick sets, forces to its step tolerance
+    r = algorithm1(net, [44.5, 89.0], options=Algorithm1Options(dF=44.5 / 4, E_thresh=1e-11, flow="aligned"))
+    for k, F in enumerate((44.5, 89.0)):
+        s = solve_beam_spring(net, [F, 0.0])
+        assert np.array_equal(r.stick[k], s.stick)
+        assert np.abs(r.f[k] - s.f).max() < 1e-4  # N; measured 4e-6 (E_thresh = 1e-11 m)
+
+
+@pytest.mark.parametrize("Ff", [[89.0, 0.0], [60.0, 60.0], [120.0, -40.0]])
+def test_semismooth_newton_matches_interior_point(net, Ff):
+    # two independent solvers of the same SOCP: semismooth Newton (default) and Clarabel + polish
+    s = solve_beam_spring(net, Ff)
+    r = solve_beam_spring(net, Ff, solver="clarabel")
+    assert s.status is ContactStatus.OPTIMAL and s.kkt_residual < 1e-10
+    assert np.array_equal(s.stick, r.stick)
+    assert np.abs(s.f - r.f).max() < 1e-10 * (net.mu * net.fz).max()  # both certified to ~1e-13
+    assert np.allclose(s.f.sum(axis=0), Ff, atol=1e-9)  # (4.14)
+
+
+def test_tilted_pressure_mirrors_and_moves_stick_zone():
+    from singletrack.models.contact.pressure import tilted_pressure
+
+    Lx, Ly = patch_radii(69e3, FZ)
+    pn = normal_pressure(Lx, Ly, FZ, fourier_michell(Lx, 0.128, h=0.0035))
+    nets = {k: beam_network(Lx, Ly, tilted_pressure(pn, Lx, k), Fz=FZ) for k in (-0.2, 0.2)}
+    s = {k: solve_beam_spring(nt, [170.0, 0.0]) for k, nt in nets.items()}
+    # mirror symmetry x -> -x of the grid: kappa and -kappa give mirrored stick sets
+    c = nets[0.2].centers
+    mirror = np.lexsort((c[:, 1], -c[:, 0]))  # index of the mirror image, same ordering
+    order = np.lexsort((c[:, 1], c[:, 0]))
+    assert np.array_equal(s[0.2].stick[order], s[-0.2].stick[mirror])
+    # the stick zone follows the higher pressure (Remark 4.2: toward the leading edge x > 0)
+    assert c[s[0.2].stick, 0].mean() > 0.05 * Lx
+    with pytest.raises(ConfigError):
+        tilted_pressure(pn, Lx, 1.0)
+
+
+def _disc_case(n):
+    cen, h, fz, a, P = _hertz_grid(n=n)
+    return cen, fz, halfspace_compliance(cen, (h / 2, h / 2), 1e9, 0.0)
+
+
+def test_disc_polish_certifies_sets():
+    # dense half-space compliance, 2-D load, exact disc: box CG seeds the Newton polish
+    cen, fz, C = _disc_case(16)
+    mu, Q = 0.5, np.array([1.2, 1.2])
+    s = solve_tangential(C, fz, mu, Q=Q, method="cg", cone="disc")
+    g = mu * fz
+    v = s.shift[None, :] - s.u
+    S = s.stick
+    scale = np.abs(s.u).max()
+    assert s.kkt_residual < 1e-10
+    assert np.abs(v[S]).max() < 1e-10 * scale  # stick: u_i = shift
+    assert np.abs(np.linalg.norm(s.f[~S], axis=1) - g[~S]).max() < 1e-12 * g.max()  # slip: saturated
+    cross = v[~S, 0] * s.f[~S, 1] - v[~S, 1] * s.f[~S, 0]
+    assert np.abs(cross).max() < 1e-10 * scale * g.max()  # slip parallel to the force
+    assert np.all((v[~S] * s.f[~S]).sum(1) >= 0)  # ... and along it
+    assert np.allclose(s.f.sum(axis=0), Q, atol=1e-12)
+    # the box solution (a larger friction set) sticks at least as much
+    b = solve_tangential(C, fz, mu, Q=Q, method="cg", cone="box")
+    assert b.stick.sum() >= S.sum()
+
+
+@pytest.mark.slow
+def test_disc_socp_polish_matches_cg_disc():
+    # the interior point alone leaves every cell ~1e-4 inside its disc (no slip found);
+    # polished from it, the SOCP gives the sets of the CG-seeded polish
+    cen, fz, C = _disc_case(12)
+    mu, Q = 0.5, np.array([1.2, 1.2])
+    raw = solve_tangential(C, fz, mu, Q=Q, method="socp", polish=False)
+    s = solve_tangential(C, fz, mu, Q=Q, method="socp")
+    r = solve_tangential(C, fz, mu, Q=Q, method="cg", cone="disc")
+    assert s.kkt_residual < 1e-10 and r.kkt_residual < 1e-10
+    assert np.array_equal(s.stick, r.stick) and not np.array_equal(raw.stick, r.stick)
+    assert np.abs(s.f - r.f).max() < 1e-10 * fz.max()
+    # scalar x problem: the polish is the active-set LCP warm-started
+    sx = solve_tangential(C, fz, mu, Q=[1.5, 0.0], method="socp")
+    lx = solve_tangential(C, fz, mu, Q=[1.5, 0.0], method="lcp")
+    assert np.array_equal(sx.stick, lx.stick)
+
+
 def test_cone_variants_agree(net):
     s_disc = solve_beam_spring(net, [89.0, 0.0], method="socp")
     s_box = solve_beam_spring(net, [89.0, 0.0], method="qp", cone="box")
@@ -156,6 +284,64 @@ def test_cattaneo_mindlin(hertz, ratio, method):
     delta = 3 * mu * P * (2 - nu) / (16 * G * a) * (1 - (1 - ratio) ** (2 / 3))  # Johnson 7.43
     assert abs(s.shift[0] / delta - 1) < 0.02  # issue tolerance
     assert abs(s.f[:, 0].sum() - ratio * mu * P) < 1e-9
+
+
+@pytest.mark.parametrize("ratio", [0.3, 0.7])
+def test_cattaneo_mindlin_cg_fft(hertz, ratio):
+    cen, h, fz, a, P, G, nu, C = hertz
+    mu = 0.5
+    Cg = grid_compliance(cen, h, G, nu)
+    # the FFT operator is the dense Cerruti matrix (1e-12: rounding of the FFT)
+    assert np.abs(Cg.toarray() - C).max() < 1e-12 * C.max()
+    s = solve_tangential(Cg, fz, mu, Q=[ratio * mu * P, 0.0], method="cg")
+    assert s.status is ContactStatus.OPTIMAL and s.kkt_residual < 1e-10
+    c_num = np.sqrt(s.stick.sum() * h * h / np.pi)
+    assert abs(c_num / a / (1 - ratio) ** (1 / 3) - 1) < 0.03  # issue tolerance
+    delta = 3 * mu * P * (2 - nu) / (16 * G * a) * (1 - (1 - ratio) ** (2 / 3))  # Johnson 7.43
+    assert abs(s.shift[0] / delta - 1) < 0.02  # issue tolerance
+    assert abs(s.f[:, 0].sum() - ratio * mu * P) < 1e-9
+    # independent method: the active-set LCP gives the same sets and forces
+    ref = solve_tangential(C, fz, mu, Q=[ratio * mu * P, 0.0], method="lcp")
+    assert np.array_equal(ref.stick, s.stick)
+    assert np.abs(ref.f - s.f).max() < 1e-8 * fz.max()  # both at 1e-10 KKT tolerance
+    # the multiplier is the shift: prescribing it gives back the total force
+    t = solve_tangential(Cg, fz, mu, shift=[s.shift[0], 0.0], method="cg")
+    assert abs(t.f[:, 0].sum() / (ratio * mu * P) - 1) < 1e-8  # 1e-10 KKT / compliance conditioning
+
+
+def test_pk_cg_box_two_groups_matches_exact_solution():
+    # a 2-cell problem solved by hand: C = [[2, 1], [1, 2]], |f_i| <= (1, 0.2), sum f = 1
+    C = np.array([[2.0, 1.0], [1.0, 2.0]])
+    r = pk_cg_box(lambda v: C @ v, [1.0, 0.2], Q=[1.0])
+    # unconstrained minimiser (0.5, 0.5) violates cell 2: f_2 = 0.2, f_1 = 0.8
+    assert np.allclose(r.f, [0.8, 0.2], atol=1e-14) and r.converged
+    assert np.array_equal(r.stick, [True, False])
+    assert np.isclose(r.shift[0], 2 * 0.8 + 0.2)  # u_1 = shift on the stick cell
+    # two groups (x, y) with a block-diagonal C reproduce the two scalar solutions
+    Cb = np.kron(np.eye(2), C)
+    r2 = pk_cg_box(lambda v: Cb @ v, [1.0, 0.2, 1.0, 0.2], groups=[0, 0, 1, 1], Q=[1.0, -1.0])
+    assert np.allclose(r2.f, [0.8, 0.2, -0.8, -0.2], atol=1e-14)
+
+
+def test_box_sum_projection_matches_bisection():
+    from singletrack.models.contact.cg import _project_sum
+
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        m = int(rng.integers(1, 40))
+        hi = rng.uniform(0.0, 2.0, m)
+        lo = -hi
+        z = rng.normal(0.0, 2.0, m)
+        target = rng.uniform(lo.sum(), hi.sum())
+        f = _project_sum(z, lo, hi, target)
+        # reference: f = clip(z + lam) with sum f(lam) = target, lam by bisection (monotone)
+        a, b = -10.0, 10.0
+        for _k in range(200):
+            lam = 0.5 * (a + b)
+            a, b = (lam, b) if np.clip(z + lam, lo, hi).sum() < target else (a, lam)
+        ref = np.clip(z + 0.5 * (a + b), lo, hi)
+        assert np.abs(f - ref).max() < 1e-12  # bisection to 2^-200 of the bracket; rounding
+        assert abs(f.sum() - target) < 1e-12 and np.all(f >= lo) and np.all(f <= hi)
 
 
 def test_halfspace_reciprocity_and_point_limit():

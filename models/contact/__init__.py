@@ -4,11 +4,14 @@ from singletrack.models.contact.beam_spring import (
     Algorithm1Options,
     Algorithm1Result,
     BeamNetwork,
+    NetworkKKT,
     algorithm1,
     beam_network,
+    network_kkt,
     network_loads,
     solve_beam_spring,
 )
+from singletrack.models.contact.cg import GridCompliance, grid_compliance, pk_cg_box
 from singletrack.models.contact.pressure import (
     DEFAULT_PATCH,
     FourierMichell,
@@ -17,6 +20,7 @@ from singletrack.models.contact.pressure import (
     normal_pressure,
     patch_geometry,
     patch_radii,
+    tilted_pressure,
 )
 from singletrack.models.contact.stick_slip import (
     ContactStatus,
@@ -32,4 +36,5 @@ __all__ = [
     "solve_beam_spring", "DEFAULT_PATCH", "FourierMichell", "PatchCoefficients", "fourier_michell",
     "normal_pressure", "patch_geometry", "patch_radii", "ContactStatus", "NetworkSolution",
     "TangentialSolution", "halfspace_compliance", "solve_network", "solve_tangential",
+    "NetworkKKT", "network_kkt", "GridCompliance", "grid_compliance", "pk_cg_box", "tilted_pressure",
 ]

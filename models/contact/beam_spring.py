@@ -40,6 +40,8 @@ __all__ = [
     "Algorithm1Result",
     "algorithm1",
     "boundary_integral",
+    "NetworkKKT",
+    "network_kkt",
 ]
 
 
@@ -268,12 +270,15 @@ def solve_beam_spring(
     tol: float = 1e-10,
     k_e: float | None = None,
     bending_sign: Literal["printed", "restoring"] = "printed",
+    polish: bool = True,
 ) -> NetworkSolution:
     """Stick-slip state of the network at total friction force F_f (N), shape (2,).
 
     Solves the convex program of :func:`solve_network` with the loads of
     (4.12)-(4.19).  ``f`` is the friction force f_f of (4.9).  Default: the exact
-    disc (SOCP, Clarabel); ``method="qp"`` with ``cone="box"|"pyramid"`` uses
+    disc (SOCP, Clarabel called directly; ``solver="cvxpy"`` goes through cvxpy),
+    refined and certified by the KKT Newton polish (``polish``, see
+    :func:`solve_network`); ``method="qp"`` with ``cone="box"|"pyramid"`` uses
     qpsolvers (OSQP) on the polygonal law.
     """
     f_b, f_dP, delta = network_loads(net, Ff, bending_sign)
@@ -281,7 +286,7 @@ def solve_beam_spring(
     if bending not in ("load", "spring"):
         raise ConfigError(f"bending={bending!r}: accepted 'load', 'spring'")
     return solve_network(net.stiffness(bending, k_e=k_e), g, net.fz, net.mu, method=method, cone=cone,
-                         solver=solver, n_facets=n_facets, tol=tol)
+                         solver=solver, n_facets=n_facets, tol=tol, polish=polish)
 
 
 @dataclass(frozen=True)
@@ -301,6 +306,17 @@ class Algorithm1Options:
         (4.11) as printed, or its small-displacement (axial) linearisation.
     max_sweeps : int
         Guard on the inner loop of lines 7-23.
+    flow : {"printed", "aligned"}
+        ``"printed"``: lines 12-19 as printed (a beam flagged A(i) = 0 never
+        re-sticks; line 19 moves it along r until |r| = mu f_z, whatever the
+        direction of its accumulated slip).  ``"aligned"`` (a diagnostic variant,
+        not the dissertation's): the maximum-dissipation slip rule, i.e. the block
+        update w_i <- shrink(w_i + r/k_i, mu f_z,i/k_i) with k_i the largest
+        eigenvalue of beam i's 2x2 stiffness block and A(i) = [w_i = 0] re-evaluated
+        every visit.  That is projected block Gauss-Seidel on the convex problem of
+        :func:`~singletrack.models.contact.stick_slip.solve_network`, so it
+        converges to the same (unique) forces and stick set.  At eta = 0.5 the two
+        differ only in the friction direction: r/|r| (printed) vs the trial slip.
     """
 
     dF: float = 1.0
@@ -308,6 +324,7 @@ class Algorithm1Options:
     E_thresh: float = 1e-10
     springs: Literal["nonlinear", "linear"] = "linear"
     max_sweeps: int = 200000
+    flow: Literal["printed", "aligned"] = "printed"
 
     def __post_init__(self):
         if not (0 < self.eta < 1):
@@ -318,6 +335,8 @@ class Algorithm1Options:
             raise ConfigError(f"E_thresh={self.E_thresh!r}: accepted > 0 (m)")
         if self.springs not in ("nonlinear", "linear"):
             raise ConfigError(f"springs={self.springs!r}: accepted 'nonlinear', 'linear'")
+        if self.flow not in ("printed", "aligned"):
+            raise ConfigError(f"flow={self.flow!r}: accepted 'printed', 'aligned'")
 
 
 @dataclass(frozen=True)
@@ -349,8 +368,8 @@ class Algorithm1Result:
     wall_time: float
 
 
-def algorithm1(net: BeamNetwork, targets, direction=(1.0, 0.0), options: Algorithm1Options | None = None
-               ) -> Algorithm1Result:
+def algorithm1(net: BeamNetwork, targets, direction=(1.0, 0.0), options: Algorithm1Options | None = None,
+               initial=None) -> Algorithm1Result:
     """Algorithm 1 of Sec. 4.3.3, the reference iterative method.
 
     The total force is ramped along ``direction`` in steps ``options.dF`` and the
@@ -363,6 +382,11 @@ def algorithm1(net: BeamNetwork, targets, direction=(1.0, 0.0), options: Algorit
     sum f_f = F_f); "go to Line 9" on line 16 continues the sweep with the next
     beam.  Spring forces are cached and updated when a beam moves, which gives
     the same sequence of states as recomputing them (line 10).
+
+    ``initial=(w, stick)`` (shapes (N, 2) m and (N,) bool) starts the iteration from
+    a given tip displacement and A instead of line 1's w = 0, A = 1; with
+    ``dF >= targets[0]`` the first load step lands on the target, so the run tests
+    whether that state is a fixed point of lines 7-23 (one sweep, A unchanged).
     """
     opt = options if options is not None else Algorithm1Options()
     t0 = time.perf_counter()
@@ -381,6 +405,14 @@ def algorithm1(net: BeamNetwork, targets, direction=(1.0, 0.0), options: Algorit
     U = X0.copy()  # current positions u^i
     glim = net.mu * net.fz
     A = np.ones(n, bool)
+    if initial is not None:
+        w_init, a_init = initial
+        w_init = np.asarray(w_init, float)
+        a_init = np.asarray(a_init, bool)
+        if w_init.shape != (n, 2) or a_init.shape != (n,):
+            raise ModelError(f"initial=(w, stick) needs shapes ({n}, 2) and ({n},)")
+        U = X0 + w_init
+        A = a_init.copy()
     boundary = net.boundary
     lin = opt.springs == "linear"
     E_dir = {}
@@ -416,6 +448,12 @@ def algorithm1(net: BeamNetwork, targets, direction=(1.0, 0.0), options: Algorit
     k_target = 0
     f_f = np.zeros((n, 2))
     step_gain = opt.eta / (4.0 * net.E * net.h)
+    aligned = opt.flow == "aligned"
+    if aligned:
+        Kd = net.stiffness()
+        dxx, dyy = Kd.diagonal()[:n], Kd.diagonal()[n:]
+        dxy = np.asarray(Kd[np.arange(n), np.arange(n) + n]).reshape(-1)
+        kbar = 0.5 * (dxx + dyy) + np.sqrt(0.25 * (dxx - dyy) ** 2 + dxy ** 2)
     while k_target < len(targets):
         F = min(F + opt.dF, targets[k_target])  # line 3
         if A.sum() == 0:
@@ -433,6 +471,22 @@ def algorithm1(net: BeamNetwork, targets, direction=(1.0, 0.0), options: Algorit
                 r0 = fe0 + load[i, 0]
                 r1 = fe1 + load[i, 1]
                 rn = (r0 * r0 + r1 * r1) ** 0.5
+                if aligned:
+                    # w_i <- shrink(w_i + r/k, glim/k): block prox step (maximum dissipation)
+                    v0 = U[i, 0] - X0[i, 0] + r0 / kbar[i]
+                    v1 = U[i, 1] - X0[i, 1] + r1 / kbar[i]
+                    vn = (v0 * v0 + v1 * v1) ** 0.5
+                    sc = max(0.0, 1.0 - glim[i] / (kbar[i] * vn)) if vn > 0 else 0.0
+                    du0 = X0[i, 0] + sc * v0 - U[i, 0]
+                    du1 = X0[i, 1] + sc * v1 - U[i, 1]
+                    U[i, 0] += du0
+                    U[i, 1] += du1
+                    A[i] = sc == 0.0
+                    # friction after the move (exact for linear springs and an isotropic block)
+                    f_f[i, 0] = -(r0 - kbar[i] * du0)
+                    f_f[i, 1] = -(r1 - kbar[i] * du1)
+                    err = max(err, (du0 * du0 + du1 * du1) ** 0.5)
+                    continue
                 if A[i]:
                     if rn < glim[i]:  # line 13
                         f_f[i, 0], f_f[i, 1] = -r0, -r1  # line 14
@@ -447,8 +501,12 @@ def algorithm1(net: BeamNetwork, targets, direction=(1.0, 0.0), options: Algorit
                 U[i, 0] += du0
                 U[i, 1] += du1
                 err = max(err, (du0 * du0 + du1 * du1) ** 0.5)
-            if A.sum() == 0:
+            if A.sum() == 0 and not aligned:
                 break
+        if aligned:
+            for i in range(n):  # equilibrium friction (4.9) of the converged state
+                fe0, fe1 = fe_of(i)
+                f_f[i, 0], f_f[i, 1] = -(fe0 + load[i, 0]), -(fe1 + load[i, 1])
         if sweeps > opt.max_sweeps:
             status = ContactStatus.MAX_ITER
         elif A.sum() == 0:
@@ -474,3 +532,84 @@ def algorithm1(net: BeamNetwork, targets, direction=(1.0, 0.0), options: Algorit
                 k_target += 1
     return Algorithm1Result(np.array(out_F), np.array(out_w), np.array(out_f), np.array(out_A),
                             np.array(out_sw), out_status, time.perf_counter() - t0)
+
+
+@dataclass(frozen=True)
+class NetworkKKT:
+    """KKT (stick/slip complementarity) diagnostics of a network state, see :func:`network_kkt`.
+
+    Attributes
+    ----------
+    equilibrium : float
+        max_i |f_i - (K w - g)_i|, N: the force balance (4.9) with linear springs.
+    coulomb_excess : float
+        max_i (|f_i| - mu f_z,i), N (<= 0 when the Coulomb limits hold).
+    stick_slip : float
+        max |w_i| over the beams flagged stick, m (0 for an exact stick).
+    slip_saturation : float
+        max | |f_i| - mu f_z,i | over the slipping beams, N.
+    misalignment : ndarray, shape (N,)
+        Angle between the slip w_i and the friction -f_i, rad (NaN on stick beams);
+        maximum dissipation requires 0.
+    energy : float
+        J(w) = 1/2 w'Kw - g'w + sum mu f_z,i |w_i|, J: the objective minimised by the SOCP.
+    ratio : ndarray, shape (N,)
+        |f_i|/(mu f_z,i).
+    """
+
+    equilibrium: float
+    coulomb_excess: float
+    stick_slip: float
+    slip_saturation: float
+    misalignment: np.ndarray
+    energy: float
+    ratio: np.ndarray
+
+
+def network_kkt(net: BeamNetwork, Ff, w, f, stick, bending_sign: Literal["printed", "restoring"] = "printed"
+                ) -> NetworkKKT:
+    """KKT conditions of the linearised network problem at a state (w, f, stick).
+
+    The state minimises ``J(w) = 1/2 w'Kw - g'w + sum mu f_z,i |w_i|`` (the disc
+    SOCP of :func:`solve_beam_spring`, ``bending="load"``) iff
+    ``f = K w - g`` (equilibrium (4.9)), and on every beam either ``w_i = 0`` and
+    ``|f_i| <= mu f_z,i`` (stick) or ``f_i = -mu f_z,i w_i/|w_i|`` (slip: saturated
+    *and* opposed to the slip, the maximum-dissipation rule).  J is strictly
+    convex in the forces, so a state satisfying all of them has the unique forces.
+
+    Parameters
+    ----------
+    net : BeamNetwork
+    Ff : array, shape (2,)
+        Total friction force, N.
+    w : array, shape (N, 2)
+        Tip displacement, m.
+    f : array, shape (N, 2)
+        Friction forces, N.
+    stick : array of bool, shape (N,)
+    bending_sign : {"printed", "restoring"}
+        As in :func:`network_loads`.
+    """
+    w = np.asarray(w, float)
+    f = np.asarray(f, float)
+    stick = np.asarray(stick, bool)
+    f_b, f_dP, _ = network_loads(net, Ff, bending_sign)
+    g = f_b + f_dP
+    n = net.n
+    K = net.stiffness()
+    wv = np.concatenate([w[:, 0], w[:, 1]])
+    kw = K @ wv
+    res = np.column_stack([kw[:n], kw[n:]]) - g
+    glim = net.mu * net.fz
+    fn = np.linalg.norm(f, axis=1)
+    wn = np.linalg.norm(w, axis=1)
+    slip = ~stick
+    cosang = np.full(n, np.nan)
+    ok = slip & (wn > 0) & (fn > 0)
+    cosang[ok] = np.clip(-(f[ok] * w[ok]).sum(1) / (fn[ok] * wn[ok]), -1.0, 1.0)
+    energy = 0.5 * wv @ kw - (g[:, 0] @ w[:, 0] + g[:, 1] @ w[:, 1]) + glim @ wn
+    return NetworkKKT(equilibrium=float(np.abs(f - res).max()),
+                      coulomb_excess=float((fn - glim).max()),
+                      stick_slip=float(wn[stick].max()) if stick.any() else 0.0,
+                      slip_saturation=float(np.abs(fn[slip] - glim[slip]).max()) if slip.any() else 0.0,
+                      misalignment=np.arccos(cosang), energy=float(energy), ratio=fn / glim)

@@ -26,6 +26,7 @@ __all__ = [
     "FourierMichell",
     "fourier_michell",
     "normal_pressure",
+    "tilted_pressure",
 ]
 
 _P0 = 69e3
@@ -217,5 +218,38 @@ def normal_pressure(Lx: float, Ly: float, F_z: float, fm: FourierMichell):
         re = np.sqrt((np.asarray(x) / Lx) ** 2 + (np.asarray(y) / Ly) ** 2)
         val = np.interp(re, r, s1) + uniform
         return np.where(re <= 1.0, val, 0.0)
+
+    return pn
+
+
+def tilted_pressure(pressure, Lx: float, kappa: float):
+    """Asymmetric P_n of Remark 4.2: ``P_n(x, y) (1 + kappa x / L_x)``, Pa.
+
+    Remark 4.2 reports that under a friction force the peaks of P_n shift toward
+    the leading edge, without a magnitude.  A linear tilt is the lowest-order such
+    change; for a P_n even in x it leaves F_z = int P_n dS unchanged.  ``kappa > 0``
+    raises the pressure on the x > 0 side (the leading edge in the convention of
+    :class:`~singletrack.models.contact.beam_spring.BeamNetwork`).
+
+    Parameters
+    ----------
+    pressure : callable (x, y) -> Pa
+        Symmetric P_n, e.g. from :func:`normal_pressure`.
+    Lx : float
+        Patch half length, m.
+    kappa : float
+        Tilt, dimensionless, |kappa| < 1 (P_n stays positive).
+
+    Returns
+    -------
+    callable (x, y) -> Pa
+    """
+    if not (Lx > 0):
+        raise ConfigError(f"Lx={Lx!r}: patch half length must be > 0 (m)")
+    if not (abs(kappa) < 1):
+        raise ConfigError(f"kappa={kappa!r}: accepted |kappa| < 1 (P_n must stay > 0)")
+
+    def pn(x, y):
+        return pressure(x, y) * (1.0 + kappa * np.asarray(x, dtype=float) / Lx)
 
     return pn
