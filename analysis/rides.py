@@ -123,6 +123,14 @@ class RideOptions:
     lean_gain_trunk, lean_gain_bike : float
         ``phi_h`` and ``phi_b`` as multiples of the balanced lean ``atan(v psidot / g)``; the
         rider leans into the turn more than the bicycle (mean ``phi_h`` ~ -20 deg indoor).
+    unmodeled_torque : float
+        Amplitude (N m) of a trunk torque that (5.9) does not contain, added to both seat
+        moments: pedalling at a 72 rpm cadence (1.2 Hz and its harmonic) and arm action
+        (Sec. 5.8 names both as error sources). 0 (default) keeps the truth inside the model.
+    seat_lateral : {"model", "newton"}
+        Lateral seat force: ``R_z tan(phi_b)``, the text's model (5.13) (default), or the
+        trunk's Newton force ``m_h (g - a_H)`` in the bicycle frame, which in a balanced turn
+        lies close to the bicycle plane, so that (5.13) is biased.
     """
 
     duration: float = 120.0
@@ -134,8 +142,14 @@ class RideOptions:
     theta0: float = 55.0 * _D
     lean_gain_trunk: float = 1.8
     lean_gain_bike: float = 0.8
+    unmodeled_torque: float = 0.0
+    seat_lateral: Literal["model", "newton"] = "model"
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.unmodeled_torque) and self.unmodeled_torque >= 0):
+            raise ConfigError(f"RideOptions.unmodeled_torque = {self.unmodeled_torque!r}; accepted: finite >= 0")
+        if self.seat_lateral not in ("model", "newton"):
+            raise ConfigError(f"RideOptions.seat_lateral = {self.seat_lateral!r}; accepted: 'model', 'newton'")
         for name in ("duration", "rate", "radius", "v_indoor", "v_max"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
@@ -262,12 +276,13 @@ def synthetic_ride(scenario: str, style: str, seed: int = 0, *, params: rc.Ch5Pa
     -----
     Model content of the truth. The torques obey (5.9) exactly; the seat and handlebar
     sensors are synthesized through the exact inverses of (5.10)-(5.12), so (5.11)-(5.12)
-    return the true torques plus sensor noise. The lateral seat force is ``R_z tan(phi_b)``,
-    the text's own model (5.13): for a real balanced rider in a steady turn the resultant seat
-    force lies close to the bicycle plane, and (5.13) would read nearly zero roll (Fig. 5.6's
-    0.8 deg roll RMS cannot come from (5.13) alone then). Not modelled: arm dynamics,
-    pedalling, trunk flexibility, sensor misalignment, ground-truth error (Sec. 5.8). The
-    remaining model mismatch of the EKF is the text's ``phi_b'' = 0`` in (5.7)-(5.8).
+    return the true torques plus sensor noise. By default the lateral seat force is
+    ``R_z tan(phi_b)``, the text's own model (5.13): for a real balanced rider in a steady turn
+    the resultant seat force lies close to the bicycle plane, and (5.13) reads nearly zero roll
+    (``RideOptions(seat_lateral="newton")`` shows it). Not modelled by default: arm dynamics
+    and pedalling (``RideOptions.unmodeled_torque`` adds them), trunk flexibility, sensor
+    misalignment, ground-truth error (Sec. 5.8). The remaining model mismatch of the EKF is
+    the text's ``phi_b'' = 0`` in (5.7)-(5.8) and the deviation from level shoulders (5.17).
     """
     _check(scenario, style)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -312,14 +327,25 @@ def synthetic_ride(scenario: str, style: str, seed: int = 0, *, params: rc.Ch5Pa
                                                _sines(tt, rng, 1.0, (0.1, 1.0)))]).map(n)
     sl = np.array(slow(t[None, :])).T
     R_z = R_h[:, 2]
-    R_seat = np.stack([R_h[:, 0], R_z * np.tan(q[:, 3]), R_z], -1)
+    R_y = R_z * np.tan(q[:, 3]) if o.seat_lateral == "model" else R_h[:, 1]
+    R_seat = np.stack([R_h[:, 0], R_y, R_z], -1)
     x_C = a.x_V - 0.1 * (q[:, 1] - o.theta0) + st["cop"] * sl[:, 0]
     y_C = a.y_V + 0.03 * (q[:, 0] - q[:, 3]) + st["cop"] * sl[:, 1]
     F_hx = 15.0 + 8.0 * sl[:, 2]
     F_hz = 40.0 + 10.0 * sl[:, 3]
     M_z = 0.5 * sl[:, 4]
     tau_c = tau[:, 1] * np.cos(q[:, 3] - q[:, 0])
-    M_x, M_y = rc.seat_moments_from_torques(tau[:, 0], tau_c, R_z, x_C, y_C, F_hx, F_hz, params)
+    # Unmodelled trunk torque (not in (5.9)); random numbers are drawn only when it is enabled,
+    # so the default rides do not depend on this option.
+    ped = np.zeros((n, 2))
+    if o.unmodeled_torque > 0:
+        fc = 1.2
+        ph = rng.uniform(0, 2 * math.pi, 4)
+        for j in range(2):
+            ped[:, j] = o.unmodeled_torque * (0.8 * np.sin(2 * math.pi * fc * t + ph[2 * j])
+                                              + 0.4 * np.sin(4 * math.pi * fc * t + ph[2 * j + 1]))
+    M_x, M_y = rc.seat_moments_from_torques(tau[:, 0] + ped[:, 0], tau_c + ped[:, 1], R_z, x_C, y_C, F_hx, F_hz,
+                                            params)
     F_s, T_s = rc.sensor_from_seat_wrench(R_seat, np.stack([M_x, M_y, M_z], -1), x_C, y_C, params)
     P = rc.load_cells_from_cop(x_C, y_C, R_z, params)
     F_s = F_s + rng.normal(0.0, noise.force, (n, 3))

@@ -24,6 +24,7 @@ and the measurements (5.18): ``tau_phi_h`` (5.11), ``tau_theta cos(phi_b - phi_h
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Literal
@@ -287,8 +288,6 @@ class DiscreteEKF:
         -------
         FilterResult
         """
-        import time
-
         U, Y = np.asarray(U, dtype=float), np.asarray(Y, dtype=float)
         n = U.shape[0]
         if U.ndim != 2 or U.shape[1] != self.model.nu or Y.shape != (n, len(self.measurements)):
@@ -343,11 +342,10 @@ def strapdown(model: Model, dt: float, U, x0, p=None) -> np.ndarray:
     """
     U = np.asarray(U, dtype=float)
     p = model.p_default if p is None else np.asarray(p, dtype=float)
-    step = model.f.map(1)
     x = np.empty((U.shape[0], model.nx))
     x[0] = np.asarray(x0, dtype=float)
-    xs, us, ps = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu), ca.SX.sym("p", model.np)
-    F = ca.Function("sd", [xs, us, ps], [xs + dt * step(xs, us, ps)])
+    xs, us, ps = model.x.sym, model.u.sym, model.p.sym
+    F = ca.Function("strapdown_step", [xs, us, ps], [xs + dt * model.f(xs, us, ps)])
     for k in range(1, U.shape[0]):
         x[k] = np.array(F(x[k - 1], U[k - 1], p)).ravel()
     return x

@@ -220,3 +220,15 @@ def test_output_jacobian_matches_printed_5_20_where_the_print_is_right():
         assert np.max(np.abs(np.array(f(q, dq, ddq, v, dv, PV)))) < EXACT
     q, dq, ddq, v, dv = next(_random_state(np.random.default_rng(9), 1))
     assert abs(float(wrong(q, dq, ddq, v, dv, PV))) > 0.1  # printed H14 is not dtau/dphi_b
+
+
+def test_printed_5_7_solves_printed_5_6_with_zero_roll_acceleration():
+    """(5.7) is the a_by row of (5.6) solved for psi'' with phi_b'' = 0 (consistent as printed)."""
+    p = rc._p(S.p)
+    a = rc.printed_accel_bicycle(S.q[3], S.dq[3], 0, S.dq[4], S.ddq[4], S.dv, S.p)
+    sb, cb = ca.sin(S.q[3]), ca.cos(S.q[3])
+    px, pz, g = p["p_x"], p["p_z"], p["g"]
+    psi_dd = a[1] / (px * cb) - sb * pz / px * S.dq[4] ** 2 - sb / cb * S.dq[4] * S.dq[3] - sb * g / (cb * px)
+    f = _fun(psi_dd - S.ddq[4])
+    for q, dq, ddq, v, dv in _random_state(RNG, 20):
+        assert abs(float(f(q, dq, ddq, v, dv, PV))) < EXACT
