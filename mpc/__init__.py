@@ -12,9 +12,20 @@ SteerStepController
     The demo's steer step into a steady turn (`singletrack.mpc.steer_step`).
 NMPCTracking
     Nonlinear MPC trajectory tracking, full NLP or real-time iteration (`singletrack.mpc.nmpc`).
+DiscreteEKF, run_rider_filter, strapdown
+    The extended Kalman filter over a `Model` and the Ch.5 rider filter (`singletrack.mpc.estimation`).
 """
 
 from singletrack.mpc.controller import ConstantControl, Controller, FeedForward, Measurement
+from singletrack.mpc.estimation import (
+    DiscreteEKF,
+    EKFOptions,
+    FilterResult,
+    RiderFilterOptions,
+    nees,
+    run_rider_filter,
+    strapdown,
+)
 from singletrack.mpc.eic import EICGains, EICLimits, EICTracking
 from singletrack.mpc.nmpc import NMPCOptions, NMPCTracking
 from singletrack.mpc.simulate import Disturbance, MeasurementNoise, SimulationWarning, Termination, simulate
@@ -28,4 +39,5 @@ __all__ = [
     "VelocityFieldPathFollowing", "VelocityFieldOptions",
     "SteerStepController", "SteerStepOptions",
     "NMPCTracking", "NMPCOptions",
+    "DiscreteEKF", "EKFOptions", "FilterResult", "RiderFilterOptions", "run_rider_filter", "strapdown", "nees",
 ]
