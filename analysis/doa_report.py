@@ -1,4 +1,15 @@
-"""``singletrack doa``: run one DOA method on one system and write ``region.json`` (+ a figure)."""
+"""``singletrack doa``: run one DOA method on one system and write ``region.json`` (+ a figure).
+
+Systems (``--system``):
+
+* ``stationary-bicycle`` -- SMC (3.9) on (3.8), box 3 deg x 0.1 rad/s; ``sos`` uses the polytopic
+  Taylor model of the strip (`smc_polynomial_model`);
+* ``gyro-bicycle`` -- energy-shaping gyro balance on (3.14)-(3.15); converged = settled on an orbit
+  within 0.5 deg of the 2 deg target (`gyro_closed_loop`); ``sampling`` only;
+* ``rider-bicycle`` -- hierarchical SMC with the NDOB term, fixed lambda = +lam0, tau_h = 0
+  (`rider_closed_loop`); ``sampling`` only;
+* ``van-der-pol`` -- the time-reversed reference case (mu = 1).
+"""
 
 from __future__ import annotations
 
@@ -8,36 +19,65 @@ from pathlib import Path
 
 import numpy as np
 
-from singletrack.analysis.doa import estimate_region, smc_closed_loop, van_der_pol
+from singletrack.analysis.doa import (estimate_region, gyro_closed_loop, rider_closed_loop, smc_closed_loop,
+                                      van_der_pol)
 from singletrack.analysis.io import save_json
 from singletrack.errors import ConfigError
 
-__all__ = ["doa_cli", "SYSTEMS"]
+__all__ = ["doa_cli", "SYSTEMS", "build_system", "METHODS_BY_SYSTEM"]
 
-SYSTEMS = ("stationary-bicycle", "van-der-pol")
+SYSTEMS = ("stationary-bicycle", "gyro-bicycle", "rider-bicycle", "van-der-pol")
+#: Methods each system supports (sos needs a polynomial model, reachability a planar open loop).
+METHODS_BY_SYSTEM = {
+    "stationary-bicycle": ("analytic", "sampling", "sos", "reachability"),
+    "gyro-bicycle": ("sampling",),
+    "rider-bicycle": ("sampling",),
+    "van-der-pol": ("sampling", "sos"),
+}
+# sampling settings per system: horizon long enough for the slowest mode, step stable for the fastest
+_SAMPLING = {
+    "stationary-bicycle": dict(n=100 * 100, t_final=8.0, dt=2e-3, tol=1e-4),
+    "gyro-bicycle": dict(n=12**3, t_final=60.0, dt=5e-3, tol=math.radians(0.5)),
+    "rider-bicycle": dict(n=6**4, t_final=15.0, dt=5e-3, tol=1e-3),
+    "van-der-pol": dict(n=160 * 160, t_final=12.0, dt=0.02, tol=0.05),
+}
+
+
+def build_system(name: str, method: str = "sampling", K: float = 20.0, lam: float = 1.0):
+    """The `ClosedLoop` behind ``--system name`` (the bicycle gets its polynomial model for ``sos``)."""
+    if name not in SYSTEMS:
+        raise ConfigError(f"doa --system {name!r}; accepted: {list(SYSTEMS)}")
+    if method not in METHODS_BY_SYSTEM[name]:
+        raise ConfigError(f"doa --system {name} --method {method!r}; accepted for this system: "
+                          f"{list(METHODS_BY_SYSTEM[name])}")
+    if name == "van-der-pol":
+        return van_der_pol()
+    if name == "stationary-bicycle":
+        return smc_closed_loop(K=K, lam=lam, box=(math.radians(3), 0.1), polynomialize=method == "sos")
+    if name == "gyro-bicycle":
+        return gyro_closed_loop("velocity")
+    return rider_closed_loop()
 
 
 def doa_cli(args) -> int:
     """Entry point for ``singletrack doa`` (argparse namespace with system, method, out, K, lam).
 
-    Returns 0 on success. gyro-bicycle and rider-bicycle are not wired yet (ConfigError).
+    Returns 0 on success; an unsupported system/method pair raises `ConfigError`.
     """
-    if args.system == "van-der-pol":
-        system = van_der_pol()
-    elif args.system == "stationary-bicycle":
-        system = smc_closed_loop(K=getattr(args, "K", 20.0), lam=getattr(args, "lam", 1.0),
-                                 box=(math.radians(3), 0.1))
-    else:
-        raise ConfigError(f"doa --system {args.system!r}; accepted: {list(SYSTEMS)}")
+    system = build_system(args.system, args.method, getattr(args, "K", 20.0), getattr(args, "lam", 1.0))
+    opts = _SAMPLING[args.system] if args.method == "sampling" else {}
+    if args.method == "sos" and args.system == "stationary-bicycle":
+        opts = {"degree": 2, "iterations": 6}
     t = time.perf_counter()
-    r = estimate_region(system, args.method)
+    r = estimate_region(system, args.method, **opts)
     wall = time.perf_counter() - t
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     save_json({"system": args.system, "controller": system.info.get("controller", ""),
-                                    "method": r.method, "area": r.area, "certified": r.certified,
-                                    "wall_time_s": wall, "samples": np.asarray(r.boundary).tolist(),
-                                    "statistics": {k: v for k, v in r.statistics.items() if k != "V"}}, out / "region.json")
+               "method": r.method, "area": r.area, "certified": r.certified,
+               "wall_time_s": wall, "samples": np.asarray(r.boundary).tolist(),
+               "state_names": list(system.state_names), "box": [list(map(float, b)) for b in system.box],
+               "statistics": {k: v for k, v in r.statistics.items() if k != "V"}}, out / "region.json")
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -46,7 +86,8 @@ def doa_cli(args) -> int:
     if b.size:
         ax.plot(b[:, 0], b[:, 1], ".", ms=2)
     ax.set_xlabel(system.state_names[0]); ax.set_ylabel(system.state_names[1])
-    ax.set_title(f"{args.system}: {r.method}, area {r.area:.4g}")
+    what = "area" if system.n == 2 else f"{system.n}-D volume"
+    ax.set_title(f"{args.system}: {r.method}, {what} {r.area:.4g}" + (" (projection)" if system.n > 2 else ""))
     fig.savefig(out / "region.png", dpi=120)
     plt.close(fig)
     return 0

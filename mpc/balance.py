@@ -91,10 +91,18 @@ class SlidingModeSteering:
 
 @dataclass(frozen=True)
 class GyroOptions:
-    """Gains of (3.21)-(3.26). ``phi_d`` is the target orbit amplitude x_1^d (rad; assumed, not given)."""
+    """Gains of (3.21)-(3.26); b = 1, k2 = 1 as for Fig. 3.8.
+
+    ``k1`` and the target amplitude ``phi_d`` (x_1^d, rad) are not given in the text (assumed).
+    ``k1 = 0.01`` follows from a time-scale argument (`GyroEnergyShaping.loop_rates`): v1 of
+    (3.26) drives both ``Delta E`` (rate ``m h_b (g+b) k2 <x2^2>``, 0.75 k2 /s on a 3 deg orbit)
+    and ``w = x3 + L x2`` (rate ``(L g / h_b) alpha k1 k2``, 66 k1 k2 /s). With k1 = 1 the w-loop is
+    ~90x faster, w slaves to ``-Delta E x2 / (alpha k1)`` and the energy pumping averages to zero
+    over a swing: V of Sec. 3.3.3 decreases by only 14 % in 60 s. k1 <~ 1/90 restores convergence.
+    """
 
     b: float = 1.0
-    k1: float = 1.0
+    k1: float = 0.01
     k2: float = 1.0
     phi_d: float = math.radians(2.0)
 
@@ -113,7 +121,7 @@ class GyroEnergyShaping:
     model : Model
         A `gyro_bicycle` model of form "velocity" or "simplified" (states phi_b, dphi_b, s_w).
     options : GyroOptions
-        ``k1`` is not given in the text (assumed 1).
+        ``k1`` is not given in the text (assumed 0.01, see `GyroOptions`).
     """
 
     def __init__(self, model: Model, options: GyroOptions = GyroOptions()) -> None:
@@ -131,6 +139,23 @@ class GyroEnergyShaping:
         x = ca.SX.sym("x", 3)
         self._fn = ca.Function("gyro", [x], [self.law(x)])
         self._V = ca.Function("V", [x], [self.lyapunov(x)])
+
+    def loop_rates(self, amplitude: float | None = None) -> dict:
+        """Rates (1/s) of the two loops v1 drives, on the orbit (3.21) of ``amplitude`` (rad, default phi_d).
+
+        From (3.20) with (3.24): ``dDeltaE/dt = -m h_b (g+b) x2 v1`` and ``dw/dt = -(L g / h_b) v1``,
+        ``w = x3 + L x2``; with (3.26) each term alone gives the rates ``energy = m h_b (g+b) k2 <x2^2>``
+        (``<x2^2> = (b/h_b) amplitude^2 / 2`` on the small-amplitude pendulum orbit) and
+        ``w = (L g / h_b) alpha k1 k2``. ``ratio = w / energy``; the orbit converges at a useful
+        rate only for ratio <~ 1.
+        """
+        m, h, b = self._q
+        o = self.options
+        a = o.phi_d if amplitude is None else float(amplitude)
+        q = dict(zip(self.model.parameter_names, self.model.p_default))
+        energy = m * h * (q["g"] + b) * o.k2 * (b / h) * a**2 / 2
+        w = self.L * q["g"] / h * self.alpha * o.k1 * o.k2
+        return {"energy": energy, "w": w, "ratio": w / energy}
 
     def energy_error(self, x):
         """``Delta E = E(x_b) - E_d``, J."""
@@ -212,6 +237,62 @@ class HierarchicalSMC:
         self._u_prev = 0.0
         if self.observer is not None:
             self.observer.reset(t0, x0[1])
+
+    def law(self, x, d_hat=0.0):
+        """Steering input ``u(x)`` (N m) of (6.8)-(6.10), (6.13) as a CasADi expression, ``x`` (4,).
+
+        ``d_hat`` is the disturbance estimate (N m). With the NDOB configured the law carries its
+        ``S (b_2w + lam b_1w)^2 / beta`` term; with ``tau_h = 0`` and ``d_hat(0) = 0`` the error
+        dynamics (6.7) keep ``d_hat = 0`` exactly, so ``law(x, 0)`` is then the whole closed loop.
+        """
+        o = self.options
+        s1, s2 = o.c1 * x[0] + x[1], o.c2 * x[2] + x[3]                     # (6.5)
+        lam = ca.if_else(s1 * s2 >= 0, o.lam0, -o.lam0) if o.switching else o.lam0   # (6.13)
+        return self._law(x, lam, d_hat)
+
+    def _law(self, x, lam, d_hat=0.0):
+        """(6.8)-(6.10) for a given lambda (number or expression, any sign) and estimate d_hat."""
+        f1, f2, b1, b2, b1w, b2w = self._terms(x)
+        o = self.options
+        s1, s2 = o.c1 * x[0] + x[1], o.c2 * x[2] + x[3]                     # (6.5)
+        S = lam * s1 + s2
+        u1 = -(f1 + o.c1 * x[1]) / b1                                      # (6.8)
+        u2 = -(f2 + o.c2 * x[3]) / b2
+        bw = b2w + lam * b1w
+        brace = o.K * S + b2 * u1 + lam * b1 * u2
+        if self.observer is not None:
+            brace += bw * d_hat + S * bw**2 / self.observer.beta(b1w)     # (6.10)
+        return u1 + u2 - brace / (b2 + lam * b1)                           # (6.9)
+
+    def sliding_eigenvalues(self, lam: float | None = None) -> np.ndarray:
+        """Eigenvalues (1/s) of the closed loop linearized at the upright, ``tau_h = 0``, for a fixed lambda.
+
+        One is ``-K`` (the reaching of S = 0); the other three are the sliding (zero) dynamics on
+        S = 0. ``lam`` defaults to ``+lam0``. With Table 6.1 and the Sec. 6.2.3 gains ``+lam0``
+        gives a Hurwitz set and ``-lam0`` a positive eigenvalue: the switching law (6.13)
+        alternates between a stable and an unstable sliding motion.
+        """
+        lam = self.options.lam0 if lam is None else float(lam)
+        x = ca.SX.sym("x", 4)
+        xdot = self.model.f(x, ca.vertcat(self._law(x, lam), 0), self.model.p_default)
+        J = ca.Function("J", [x], [ca.jacobian(xdot, x)])
+        return np.linalg.eigvals(np.array(J(np.zeros(4))))
+
+    def equilibrium(self, tau_h: float) -> np.ndarray:
+        """Rest state (rad, rad/s) the closed loop can hold under a constant rider torque ``tau_h`` (N m).
+
+        At rest the rider row of (6.3) has no steering input: ``-m_h g h_h sin(phi_h) = tau_h``. The
+        controller can only enforce S = 0 (6.12): ``lam0 c1 phi_b + c2 phi_h = 0``. So the upright
+        is not an equilibrium for ``tau_h != 0`` and s1, s2 -> 0 (Theorem 6.2) cannot hold;
+        ``phi_h = asin(-tau_h / (m_h g h_h))``, ``phi_b = -c2 phi_h / (lam0 c1)``.
+        """
+        q = dict(zip(self.model.parameter_names, self.model.p_default))
+        arg = -float(tau_h) / (q["m_h"] * q["g"] * q["h_h"])
+        if abs(arg) >= 1:
+            raise ConfigError(f"equilibrium: tau_h = {tau_h!r} N m exceeds m_h g h_h; no rest state exists")
+        o = self.options
+        phi_h = math.asin(arg)
+        return np.array([-o.c2 * phi_h / (o.lam0 * o.c1), 0.0, phi_h, 0.0])
 
     def step(self, t: float, y) -> tuple[np.ndarray, dict]:
         """Control ``[u, 0]`` (N m) and ``{"d_hat", "S", "lam"}``."""

@@ -188,3 +188,37 @@ def test_bicycle_sos_certificate_inside_strip_and_sampled_doa(form):
 def test_sos_without_polynomialization_names_the_way_out():
     with pytest.raises(ModelError, match="polynomialize=True"):
         estimate_region(smc_closed_loop(form="exact"), "sos")
+
+
+def test_gyro_closed_loop_orbit_distance_and_batch_convergence():
+    from singletrack.analysis.doa import gyro_closed_loop
+
+    cl = gyro_closed_loop("simplified")
+    phi_d = cl.info["phi_d"]
+    assert float(cl.distance([phi_d, 0.0, 0.0])) < 1e-12  # a turning point of the target orbit (3.21)
+    XT = simulate_batch(cl, np.array([[math.radians(3.0), 0.0, 0.0]]), 60.0, 5e-3)
+    # the RK4 batch agrees with the CVODES run of test_balance: on the 2 deg orbit within 0.01 deg
+    assert float(cl.distance(XT[0])) < math.radians(0.01)
+
+
+def test_rider_closed_loop_from_the_text_initial_state():
+    from singletrack.analysis.doa import rider_closed_loop
+    from singletrack.mpc.balance import HSMCOptions
+
+    x0 = np.array([[0.21, 0.0, 0.087, 0.0]])  # Sec. 6.2.3
+    fixed = simulate_batch(rider_closed_loop(HSMCOptions(switching=False)), x0, 20.0, 5e-3)
+    # slowest closed-loop mode -0.41 /s: 0.21 * exp(-8.2) = 6e-5 rad after 20 s
+    assert np.max(np.abs(fixed)) < 1e-3
+    switching = simulate_batch(rider_closed_loop(HSMCOptions(switching=True)), x0, 20.0, 5e-3)
+    assert not np.max(np.abs(switching)) < 1e-3  # (6.13) does not converge (test_balance: why)
+
+
+def test_doa_report_systems_and_methods():
+    from singletrack.analysis.doa_report import build_system
+
+    assert build_system("gyro-bicycle").n == 3 and build_system("rider-bicycle").n == 4
+    assert build_system("stationary-bicycle", "sos").polynomial_model is not None
+    with pytest.raises(ConfigError, match="accepted for this system"):
+        build_system("rider-bicycle", "sos")
+    with pytest.raises(ConfigError, match="accepted"):
+        build_system("unicycle")
