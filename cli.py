@@ -140,7 +140,8 @@ def build_parser() -> argparse.ArgumentParser:
     doa = sub.add_parser("doa", help="domain of attraction of a balance controller (Ch.3) or reversed Van der Pol",
                          description="Region estimates: analytic (3.11), sampling, SOS certificate, reachability; "
                                      "writes region.json and region.png.")
-    doa.add_argument("--system", choices=["stationary-bicycle", "van-der-pol"], required=True)
+    doa.add_argument("--system", choices=["stationary-bicycle", "gyro-bicycle", "rider-bicycle", "van-der-pol"],
+                     required=True)
     doa.add_argument("--method", choices=["analytic", "sampling", "sos", "reachability"], default="sampling")
     doa.add_argument("--K", type=_positive("--K"), default=20.0, help="SMC gain of (3.9)")
     doa.add_argument("--lam", type=_positive("--lam"), default=1.0, help="SMC surface slope of (3.9)")
