@@ -104,6 +104,7 @@ __all__ = [
     "robustness_t_final",
     "compare_scenario",
     "run_compare",
+    "quick_options",
 ]
 
 CONTROLLERS = ("nmpc", "eic", "velocity-field")
@@ -212,15 +213,15 @@ ROBUSTNESS_CASES = (
     RobustnessCase("noise-x3", noise_scale=3.0),
 )
 
-#: The reduced set of ``quick=True``: one direction per parameter (the harder one for a roll
-#: loop: heavier, higher CoG, softer tires), the delay and the noise.
+#: The reduced set of ``quick=True``: a higher CoG, softer tires, the delay and the noise.
 QUICK_ROBUSTNESS_CASES = tuple(c for c in ROBUSTNESS_CASES
-                               if c.name in ("mass+20%", "h_b+20%", "tires-20%", "delay-20ms", "noise-x3"))
+                               if c.name in ("h_b+20%", "tires-20%", "delay-20ms", "noise-x3"))
 
 
 # --------------------------------------------------------------------------- options
 def _default_nmpc() -> NMPCOptions:
-    return NMPCOptions(mode="rti")
+    # The NMPC's own defaults (real-time iteration, N = 40, 4 RK4 substeps: `singletrack.mpc.nmpc`).
+    return NMPCOptions()
 
 
 @dataclass(frozen=True)
@@ -621,10 +622,24 @@ def compare_scenario(scenario: str, *, controllers: Sequence[str] = CONTROLLERS,
 
 
 # --------------------------------------------------------------------------- entry point
-#: ``quick=True``: simulated time of every run, s (a fifth of the eight-tracking lap; keeps
-#: ``make demo`` under 3 minutes on the shared 2-core machine).
-QUICK_T_FINAL = 10.0
+#: ``quick=True``: simulated time of every run, s (the first eighth of the eight-tracking lap),
+#: and the NMPC horizon (1 s instead of 2 s at dt = 0.05 s: an RTI step and the build take about
+#: half as long).  Together with `QUICK_ROBUSTNESS_CASES` they keep ``make demo`` under 3 minutes
+#: on the shared 2-core machine.
+QUICK_T_FINAL = 6.0
+QUICK_NMPC_HORIZON = 20
 QUICK_SCENARIO = "eight-tracking"
+
+
+def quick_options(options: CompareOptions | None = None) -> CompareOptions:
+    """The options of ``quick=True``: `QUICK_T_FINAL` unless ``t_final`` is set; with ``options``
+    None also the `QUICK_NMPC_HORIZON` (explicit NMPC options are kept)."""
+    if options is None:
+        o = CompareOptions()
+        o = replace(o, nmpc=replace(o.nmpc, horizon=QUICK_NMPC_HORIZON))
+    else:
+        o = options
+    return replace(o, t_final=o.t_final if o.t_final is not None else QUICK_T_FINAL)
 
 
 def run_compare(scenario: str = "all", out: str | os.PathLike = "results/compare", quick: bool = False,
@@ -642,7 +657,8 @@ def run_compare(scenario: str = "all", out: str | os.PathLike = "results/compare
     out : path
         Output folder (created).
     quick : bool
-        Demo size: ``QUICK_T_FINAL`` s per run and `QUICK_ROBUSTNESS_CASES`.
+        Demo size: `QUICK_T_FINAL` s per run, `QUICK_ROBUSTNESS_CASES`, and the NMPC horizon
+        `QUICK_NMPC_HORIZON` unless ``options`` is given (`quick_options`).
     seed : int
         Noise seed of every run.
     controllers : sequence of {"nmpc", "eic", "velocity-field"}
@@ -651,7 +667,7 @@ def run_compare(scenario: str = "all", out: str | os.PathLike = "results/compare
     progress : callable(str), optional
         Receives one line per finished run (default: printed to stderr); None: silent.
     options : CompareOptions, optional
-        Overrides; ``quick`` replaces its ``t_final``/``robustness_t_final`` when they are None.
+        Overrides; with ``quick`` its ``t_final`` defaults to `QUICK_T_FINAL`.
 
     Returns
     -------
@@ -669,9 +685,7 @@ def run_compare(scenario: str = "all", out: str | os.PathLike = "results/compare
         raise ConfigError(f"controllers = {controllers!r}; accepted: distinct names among {CONTROLLERS}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ConfigError(f"seed = {seed!r}; accepted: integer >= 0")
-    o = options or CompareOptions()
-    if quick:
-        o = replace(o, t_final=o.t_final if o.t_final is not None else QUICK_T_FINAL)
+    o = quick_options(options) if quick else (options or CompareOptions())
     cases = (QUICK_ROBUSTNESS_CASES if quick else ROBUSTNESS_CASES) if robustness else ()
     names = (QUICK_SCENARIO,) if (scenario == "all" and quick) else (COMPARE_SCENARIOS if scenario == "all"
                                                                        else (scenario,))

@@ -214,6 +214,18 @@ Notes
 """
 
 
+def _real_time_lines(data: dict, period: float) -> list[str]:
+    """A sentence on whether the NMPC ran in real time (median and worst solve against the period)."""
+    m = data.get("nmpc")
+    if not m or m.get("solve_time_median_s") is None:
+        return []
+    med, worst = m["solve_time_median_s"], m["solve_time_max_s"]
+    verdict = "real time" if worst < period else ("real time in the median only" if med < period
+                                                  else "**not real time**")
+    return [f"NMPC solve time: median {100 * med / period:.0f} %, worst {100 * worst / period:.0f} % of the "
+            f"{1e3 * period:g} ms control period on this machine ({verdict}; the simulation waits for it).", ""]
+
+
 def write_scenario_report(comp, out) -> Path:
     """Write ``report.md``, the figures and (optionally) the nominal datasets of one scenario into ``out``."""
     from singletrack.analysis.compare import nominal_t_final, robustness_t_final
@@ -237,6 +249,7 @@ def write_scenario_report(comp, out) -> Path:
             f"Reference: Figs {spec.figures} of the dissertation; {t_nom:g} s simulated; "
             f"comparison wall time {comp.wall_time_s:.0f} s.", "",
             "## Nominal runs", "", comparison_table({k: v for k, v in data.items() if k != "meta"}), "",
+            *_real_time_lines(data, o.control_period),
             "## Robustness", "", robustness_table(comp), "",
             _NOTES.format(tire=meta["plant_tire"], seed=comp.seed, dt=o.dt, hz=1.0 / o.control_period,
                           fall=o.fall_roll_deg, err=o.error_limit_m, ptire=meta["nmpc_prediction_tire"],
@@ -288,12 +301,16 @@ def add_compare_arguments(parser) -> None:
     parser.add_argument("--scenario", default="all", choices=(*COMPARE_SCENARIOS, "all"),
                         help="scenario, or all three (default: %(default)s; with --quick: eight-tracking)")
     parser.add_argument("--quick", action="store_true",
-                        help="demo size: 10 s per run, one scenario, 5 robustness cases (under 3 minutes)")
+                        help="demo size: 6 s per run, one scenario, 4 robustness cases, NMPC horizon 20 "
+                             "(under 3 minutes)")
     parser.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS,
                         help="controllers to compare (default: all three)")
     parser.add_argument("--no-robustness", action="store_true", help="skip the robustness set")
     parser.add_argument("--t-final", type=float, default=None, metavar="S",
-                        help="simulated time of the nominal runs, s (default: the scenario's, 10 s with --quick)")
+                        help="simulated time of the nominal runs, s (default: the scenario's, 6 s with --quick)")
+    parser.add_argument("--robustness-t-final", type=float, default=None, metavar="S",
+                        help="simulated time of the robustness runs, s (default: one reference period, "
+                             "at most the nominal time)")
     parser.add_argument("--seed", type=int, default=0, help="noise seed of every run (default: %(default)s)")
     parser.add_argument("--out", type=Path, default=None, metavar="DIR",
                         help="output folder (default: results/compare, results/demo with --quick)")
@@ -303,12 +320,17 @@ def compare_cli(args) -> int:
     """Run ``singletrack compare`` from parsed arguments; prints the success rates; exit status 0."""
     import time as _time
 
-    from singletrack.analysis.compare import CompareOptions, run_compare
+    from dataclasses import replace
+
+    from singletrack.analysis.compare import CompareOptions, quick_options, run_compare
 
     out = args.out or Path("results") / ("demo" if args.quick else "compare")
     t0 = _time.perf_counter()
+    options = quick_options() if args.quick else CompareOptions()
+    options = replace(options, t_final=args.t_final if args.t_final is not None else options.t_final,
+                      robustness_t_final=args.robustness_t_final)
     data = run_compare(args.scenario, out, quick=args.quick, seed=args.seed, controllers=tuple(args.controllers),
-                       robustness=not args.no_robustness, options=CompareOptions(t_final=args.t_final))
+                       robustness=not args.no_robustness, options=options)
     per_scenario = data if "meta" not in data else {data["meta"]["scenario"]: data}
     for sc, d in per_scenario.items():
         cells = []

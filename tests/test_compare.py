@@ -39,6 +39,7 @@ from singletrack.analysis.metrics import METRIC_KEYS
 from singletrack.errors import ConfigError
 from singletrack.models import motorcycle
 from singletrack.models.ch2_motorcycle import motorcycle_state
+from singletrack.mpc.nmpc import NMPCOptions
 
 # Relative round-off of a few floating-point operations on O(1)-O(1e4) numbers.
 ROUNDOFF = 1e-12
@@ -188,7 +189,9 @@ def test_report_table_covers_every_metric_key():
 
 # --------------------------------------------------------------------------- end to end (short)
 def test_nmpc_entry_has_solver_statistics():
-    comp = compare_scenario("eight-tracking", controllers=("nmpc",), options=CompareOptions(t_final=T_SHORT))
+    # A short horizon keeps the NLP build (seconds at N = 40) out of the default suite's time.
+    opts = CompareOptions(t_final=T_SHORT, nmpc=NMPCOptions(horizon=10))
+    comp = compare_scenario("eight-tracking", controllers=("nmpc",), options=opts)
     m = comp.to_json()["nmpc"]
     assert set(METRIC_KEYS) <= set(m)
     for k in ("solve_time_median_s", "solve_time_max_s", "fallbacks"):
