@@ -789,8 +789,12 @@ def _sos(system: ClosedLoop, **kw) -> Region:
             history.append(best[0])
         return sp, V, best, history
 
-    sp, V, best, history = search(V, deg, ldeg)
     start = "linearization's quadratic"
+    # on a domain the linearization's V can get stuck at a tiny level at degree > 2 (measured on the
+    # exact-model bicycle: 5 % of the degree-2 area); there the searched quadratic is the start
+    best = None
+    if not (pm.domain and deg > 2):
+        sp, V, best, history = search(V, deg, ldeg)
     if best is None and deg > 2:
         # thin domains: the linearization's V may have no level the higher-degree programs solve
         # accurately; start instead from the searched quadratic V, normalized to level 1
