@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 demo: $(STAMP)
-	MPLBACKEND=Agg $(BIN)/singletrack simulate --model motorcycle --steer-step 0.05 --out results/demo
+	MPLBACKEND=Agg $(BIN)/singletrack compare --quick --out results/demo
 
 test: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q
