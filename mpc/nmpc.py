@@ -28,9 +28,11 @@ Solvers (`NMPCOptions.mode`):
 
 * ``"rti"``: real-time iteration, one Gauss-Newton SQP step per sample: the QP
   ``min 1/2 d'(2 J_r'J_r + 2 mu I) d + 2 r'J_r d`` subject to the linearized constraints is built
-  by one expanded CasADi function and solved by a `casadi.conic` (OSQP by default, qrqp, qpOASES);
-  the full step is taken.  A QP that does not report success, or returns a non-finite step,
-  is a failed step.
+  by one CasADi function and solved by a `casadi.conic` (OSQP by default, warm-started with the
+  previous multipliers; qrqp, qpOASES); the full step is taken.  A QP that does not report
+  success, or returns a non-finite step, is a failed step.  The QP data come from ONE stage
+  function (RK4 with its forward sensitivities, `singletrack.mpc.codegen.rk4_sensitivities`)
+  mapped over the N stages and compiled to C (`NMPCOptions.qp_data`, `NMPCOptions.codegen`).
 * ``"nlp"``: the full NLP to convergence each step (Ipopt or FATROP).
 
 On a failed step the controller applies the previous successful plan shifted to the current time,
@@ -53,9 +55,23 @@ eight-tracking run completes (bench/nmpc_scenarios.py).  Also added: lateral-sli
 (the plan stays in the range where the smooth and the piecewise tires agree), a
 Levenberg-Marquardt term on the Gauss-Newton Hessian, a 2 s horizon (N = 40), a terminal heading
 term, the QP status check (a QP that does not report success is a failed step) and the converged
-initial plan (`NMPCOptions.init_iterations`).  Cost of the fix: an RTI step is now ~50-100 ms at
+initial plan (`NMPCOptions.init_iterations`).  Cost of the fix: an RTI step was then ~50-100 ms at
 N = 40 (the QP data, evaluated in CasADi's virtual machine, dominate; code generation of the
 monolithic QP-data function produced 127 MB of C and was abandoned): not real time at 50 Hz.
+
+Making the RTI step fast (bench/nmpc.py, all variants in one process)
+--------------------------------------------------------------------
+The monolithic QP-data function (the whole horizon as one SX graph, ~4.9 million VM instructions at
+N = 40) took ~24-36 ms.  The structured evaluation writes the dynamics as ONE stage function: the
+RK4 map of the interval with its Jacobians by forward sensitivity propagation through
+``f_j(x, u) -> (f, df/dx, df/du)`` (3153 SX instructions, the sparse model Jacobian), chained in MX,
+so the body of ``f_j`` exists once; it is mapped over the N stages, as are the identical
+path-constraint functions, and the banded constraint Jacobian is assembled from the blocks.  In the
+VM this alone is ~2x faster (~10-17 ms); the stage map's C code is ~120 kB, the whole QP-data function compiles in ~5 s (gcc -O1, cached)
+and runs in ~1.1-1.3 ms, the same numbers to rounding (tests/test_nmpc.py).  The QP (OSQP, 448 variables,
+406 constraints) then dominates; warm-starting its multipliers and rho = 1 halve its time.  HPIPM
+(stage-wise Riccati) is not usable as is: the input-rate terms couple ``u_{k-1}`` and ``u_k`` in
+the Hessian, outside HPIPM's stage-wise cost.
 """
 
 from __future__ import annotations
@@ -69,6 +85,7 @@ import casadi as ca
 import numpy as np
 
 from singletrack.errors import ConfigError
+from singletrack.mpc.codegen import rk4_sensitivities
 from singletrack.models.core import Model
 from singletrack.ocp.paths import require_continuity
 from singletrack.ocp.transcription import TranscriptionOptions, build_interval
@@ -184,6 +201,16 @@ class NMPCOptions:
         OSQP's eps_abs = eps_rel (an RTI step needs no more accuracy than its linearization).
     max_cpu_time : float
         Ipopt CPU-time limit per solve, s; 0 for none.  A solve that hits it is a failure (fallback).
+    qp_data : {"structured", "monolithic"}
+        How mode "rti" evaluates the QP data: "structured" (default) maps ONE stage function (the
+        interval's RK4 map with its Jacobians by forward sensitivity propagation,
+        `singletrack.mpc.codegen.rk4_sensitivities`) over the N stages and assembles the banded
+        constraint Jacobian from its blocks; "monolithic" differentiates the whole-horizon SX graph
+        at once (the first implementation, kept as the reference: same numbers to rounding).
+    codegen : bool
+        Compile the structured QP data to C with the machine's C compiler (cached,
+        `singletrack.mpc.codegen.compile_function`; gcc -O1 ~5 s at N = 40 the first time); without a compiler the
+        QP data run in CasADi's virtual machine.  Ignored for ``qp_data="monolithic"``.
     weights : NMPCWeights
     limits : NMPCLimits
     """
@@ -204,6 +231,8 @@ class NMPCOptions:
     init_iterations: int = 30
     max_cpu_time: float = 0.0
     qp_tolerance: float = 1e-4
+    qp_data: Literal["structured", "monolithic"] = "structured"
+    codegen: bool = True
     weights: NMPCWeights = field(default_factory=NMPCWeights)
     limits: NMPCLimits = field(default_factory=NMPCLimits)
 
@@ -239,6 +268,10 @@ class NMPCOptions:
             raise ConfigError(f"NMPCOptions.qp_tolerance = {self.qp_tolerance!r}; accepted: finite > 0")
         if int(self.reinit_after) != self.reinit_after or self.reinit_after < 1:
             raise ConfigError(f"NMPCOptions.reinit_after = {self.reinit_after!r}; accepted: integer >= 1")
+        if self.qp_data not in ("structured", "monolithic"):
+            raise ConfigError(f"NMPCOptions.qp_data = {self.qp_data!r}; accepted: 'structured', 'monolithic'")
+        if not isinstance(self.codegen, bool):
+            raise ConfigError(f"NMPCOptions.codegen = {self.codegen!r}; accepted: True, False")
         if not (self.max_cpu_time >= 0 and math.isfinite(self.max_cpu_time)):
             raise ConfigError(f"NMPCOptions.max_cpu_time = {self.max_cpu_time!r} s; accepted: finite >= 0 (0: none)")
 
@@ -275,13 +308,28 @@ class MultipleShootingProblem:
     lbu, ubu : array_like, shape (nu,)
     mode, solver, qpsol, max_iter, regularization, qp_tolerance, max_cpu_time, hessian :
         As in `NMPCOptions`.
+    qp_data : {"structured", "monolithic"}
+        Evaluation of the RTI QP data (`NMPCOptions.qp_data`); both give the same numbers to rounding.
+    stage_jacobian : casadi.Function, optional
+        ``(x, u) -> (F(x, u), dF/dx, dF/du)``, shapes (nx,1), (nx,nx), (nx,nu): ``step`` with its
+        Jacobians, e.g. `singletrack.mpc.codegen.rk4_sensitivities` (small code, about half the
+        flops of AD of the expanded RK4); default: AD of ``step``.  It must be the same map as
+        ``step`` (used by mode "rti" with ``qp_data="structured"`` only; ``step`` defines the NLP).
+    codegen : bool
+        Compile the structured QP data to C (`singletrack.mpc.codegen.compile_function`); falls
+        back to CasADi's VM without a compiler.  Attribute ``codegen`` tells which one runs.
     """
 
     def __init__(self, step: ca.Function, nx: int, nu: int, N: int, nq: int, residuals, path_constraints=None,
                  lbx=None, ubx=None, lbu=None, ubu=None, *, mode: str = "rti", solver: str = "ipopt",
                  qpsol: str = "osqp", max_iter: int = 200, regularization: float = 0.0, qp_tolerance: float = 1e-6,
-                 max_cpu_time: float = 0.0, hessian: str = "auto") -> None:
+                 max_cpu_time: float = 0.0, hessian: str = "auto", qp_data: str = "structured",
+                 stage_jacobian: ca.Function | None = None, codegen: bool = False) -> None:
+        if qp_data not in ("structured", "monolithic"):
+            raise ConfigError(f"MultipleShootingProblem: qp_data = {qp_data!r}; accepted: 'structured', 'monolithic'")
         self.nx, self.nu, self.N, self.mode = nx, nu, N, mode
+        structured = mode == "rti" and qp_data == "structured"
+        self.qp_data_mode = qp_data if mode == "rti" else "monolithic"
         inf = np.full(nx, np.inf)
         lbx = -inf if lbx is None else np.asarray(lbx, float)
         ubx = inf if ubx is None else np.asarray(ubx, float)
@@ -289,8 +337,10 @@ class MultipleShootingProblem:
         ubu = np.full(nu, np.inf) if ubu is None else np.asarray(ubu, float)
         X = [ca.SX.sym(f"x_{k}", nx) for k in range(N + 1)]
         U = [ca.SX.sym(f"u_{k}", nu) for k in range(N)]
+        xs, us = ca.SX.sym("x", nx), ca.SX.sym("u", nu)  # one stage's symbols (structured QP data)
         xm, q = ca.SX.sym("x_meas", nx), ca.SX.sym("q", nq)
         w, lbw, ubw, g, lbg, ubg = [], [], [], [], [], []
+        stage_pc = []  # structured: (k, g_k(xs, us)) of the stages with path constraints
         for k in range(N):
             w += [X[k], U[k]]
             lbw += [-inf if k == 0 else lbx, lbu]
@@ -299,40 +349,63 @@ class MultipleShootingProblem:
                 g.append(X[0] - xm)
                 lbg.append(np.zeros(nx))
                 ubg.append(np.zeros(nx))
-            g.append(X[k + 1] - step(X[k], U[k]))
+            if not structured:  # the whole horizon as one SX graph (NLP, monolithic QP data)
+                g.append(X[k + 1] - step(X[k], U[k]))
             lbg.append(np.zeros(nx))
             ubg.append(np.zeros(nx))
             if path_constraints is not None:
-                pc = path_constraints(k, X[k], U[k])
+                pc = path_constraints(k, xs, us) if structured else path_constraints(k, X[k], U[k])
                 if pc is not None:
-                    g.append(pc[0])
+                    if structured:
+                        stage_pc.append((k, pc[0]))
+                    else:
+                        g.append(pc[0])
                     lbg.append(np.asarray(pc[1], float).ravel())
                     ubg.append(np.asarray(pc[2], float).ravel())
         w.append(X[N])
         lbw.append(lbx)
         ubw.append(ubx)
         W, Pm = ca.vertcat(*w), ca.vertcat(xm, q)
-        G, R = ca.vertcat(*g), residuals(X, U, q)
+        R = residuals(X, U, q)
         self.lbw, self.ubw = np.concatenate(lbw), np.concatenate(ubw)
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
-        self.nw, self.ng = int(W.numel()), int(G.numel())
+        self.nw, self.ng = int(W.numel()), int(self.lbg.size)
         self.cost = ca.Function("nmpc_cost", [W, Pm], [ca.sumsqr(R)])
+        self.codegen = False  # True once the QP data run as compiled C
+        self._qp_duals, self._warm_duals = None, False
         if mode == "rti":
-            Jr, Jg = ca.jacobian(R, W), ca.jacobian(G, W)
-            H = 2 * ca.mtimes(Jr.T, Jr) + 2 * regularization * ca.SX.eye(self.nw)
-            grad = 2 * ca.mtimes(Jr.T, R)
-            self.qp_data = ca.Function("nmpc_qp_data", [W, Pm], [H, grad, Jg, G, ca.sumsqr(R)],
-                                       ["w", "p"], ["H", "g", "A", "G", "J"])
-            if qpsol == "osqp":  # eps 1e-6 with polishing: the active set is then solved exactly
+            if structured:
+                fast = self._structured_qp_data(step, stage_jacobian, stage_pc, xs, us, W, Pm, R, regularization)
+                self.qp_data = fast
+                if codegen:
+                    from singletrack.mpc.codegen import compile_function
+                    compiled = compile_function(fast)
+                    if compiled is not None:
+                        self.qp_data, self.codegen = compiled, True
+                Asp = fast.sparsity_out(2)
+                Hs = fast.sparsity_out(0)
+            else:
+                G = ca.vertcat(*g)
+                Jr, Jg = ca.jacobian(R, W), ca.jacobian(G, W)
+                H = 2 * ca.mtimes(Jr.T, Jr) + 2 * regularization * ca.SX.eye(self.nw)
+                grad = 2 * ca.mtimes(Jr.T, R)
+                self.qp_data = ca.Function("nmpc_qp_data", [W, Pm], [H, grad, Jg, G, ca.sumsqr(R)],
+                                           ["w", "p"], ["H", "g", "A", "G", "J"])
+                Hs, Asp = H.sparsity(), Jg.sparsity()
+            self._warm_duals = qpsol == "osqp"
+            if qpsol == "osqp":  # polishing: the active set is then solved exactly
+                # rho 1 (OSQP's default 0.1) and the previous multipliers as warm start: median OSQP time
+                # 1.2-1.7 ms instead of 4-7 ms on 20 recorded eight-tracking QPs, same solutions to 3e-11
                 qopts = {"osqp": {"verbose": False, "eps_abs": qp_tolerance, "eps_rel": qp_tolerance, "polish": True,
-                                  "max_iter": 4000}, "warm_start_primal": True, "error_on_fail": False}
+                                  "max_iter": 4000, "rho": 1.0},
+                         "warm_start_primal": True, "warm_start_dual": True, "error_on_fail": False}
             elif qpsol == "qpoases":
                 qopts = {"printLevel": "none", "error_on_fail": False, "sparse": True}
             else:
                 qopts = {"print_iter": False, "print_header": False, "error_on_fail": False}
-            Hs = H.sparsity()
-            self.qp = ca.conic("nmpc_qp", qpsol, {"h": Hs, "a": Jg.sparsity()}, qopts)
+            self.qp = ca.conic("nmpc_qp", qpsol, {"h": Hs, "a": Asp}, qopts)
         else:
+            G = ca.vertcat(*g)
             nlp = {"x": W, "f": ca.sumsqr(R), "g": G, "p": Pm}
             opts = {"print_time": False}
             if solver == "ipopt":
@@ -344,6 +417,63 @@ class MultipleShootingProblem:
             else:
                 opts.update({"structure_detection": "auto", "fatrop": {"print_level": 0, "max_iter": max_iter}})
             self.nlp = ca.nlpsol("nmpc_nlp", solver, nlp, opts)
+
+    def _structured_qp_data(self, step, stage_jacobian, stage_pc, xs, us, W, Pm, R, regularization) -> ca.Function:
+        """The RTI QP data ``(w, p) -> (H, g, A, G, J)`` from one mapped stage function.
+
+        Same outputs as the monolithic function (the full-horizon SX graph differentiated at once),
+        but the dynamics enter through ONE stage function ``(x, u) -> (F, dF/dx, dF/du)`` evaluated
+        on all N stages by ``Function.map`` (its body exists once, so its C code is small), each
+        group of identical path-constraint functions likewise, and the least-squares part (residual
+        Jacobian, ``H = 2 J_r'J_r + 2 mu I``, ``g = 2 J_r'r``) through one SX function.  The
+        constraint Jacobian is assembled from the stage blocks (rows: ``x_0 - x_meas``, then per
+        stage the gap ``x_{k+1} - F`` with blocks ``[-dF/dx, -dF/du, I]``, then the path constraints).
+        """
+        nx, nu, N, nw = self.nx, self.nu, self.N, self.nw
+        if stage_jacobian is None:  # AD of the user's step (expanded: larger code than rk4_sensitivities)
+            xn = step(xs, us)
+            stage_jacobian = ca.Function("ms_stage", [xs, us], [xn, ca.jacobian(xn, xs), ca.jacobian(xn, us)],
+                                         {"cse": True})
+        if (stage_jacobian.n_in() != 2 or stage_jacobian.n_out() != 3 or stage_jacobian.size_in(0) != (nx, 1)
+                or stage_jacobian.size_in(1) != (nu, 1) or stage_jacobian.size_out(1) != (nx, nx)
+                or stage_jacobian.size_out(2) != (nx, nu)):
+            raise ConfigError("MultipleShootingProblem: stage_jacobian must map (x (nx,1), u (nu,1)) to "
+                              "(x_next (nx,1), dx_next/dx (nx,nx), dx_next/du (nx,nu))")
+        Jr = ca.jacobian(R, W)
+        H = 2 * ca.mtimes(Jr.T, Jr) + 2 * regularization * ca.SX.eye(nw)
+        cost = ca.Function("ms_cost", [W, Pm], [H, 2 * ca.mtimes(Jr.T, R), ca.sumsqr(R)], {"cse": True})
+        groups: dict[str, tuple[ca.Function, list[int]]] = {}
+        for k, gk in stage_pc:
+            fk = ca.Function("ms_path", [xs, us], [gk, ca.jacobian(gk, xs), ca.jacobian(gk, us)], {"cse": True})
+            groups.setdefault(fk.serialize(), (fk, []))[1].append(k)
+        Wm, Pmx = ca.MX.sym("w", nw), ca.MX.sym("p", Pm.numel())
+        body = ca.reshape(Wm[: N * (nx + nu)], nx + nu, N)
+        Xm, Um, XN = body[:nx, :], body[nx:, :], Wm[N * (nx + nu):]
+        Fn, Fx, Fu = stage_jacobian.map(N, "serial")(Xm, Um)
+        gap = ca.horzcat(Xm[:, 1:], XN) - Fn
+        pc_out = {}
+        for gi, (fk, ks) in enumerate(groups.values()):
+            if len(ks) == 1:
+                pc_out[ks[0]] = fk(Xm[:, ks[0]], Um[:, ks[0]])
+                continue
+            Gp, Cx, Cu = fk.map(len(ks), "serial")(Xm[:, ks], Um[:, ks])
+            for i, k in enumerate(ks):
+                pc_out[k] = (Gp[:, i], Cx[:, i * nx:(i + 1) * nx], Cu[:, i * nu:(i + 1) * nu])
+        grows = [Wm[:nx] - Pmx[:nx]]
+        arows = [ca.horzcat(ca.MX.eye(nx), ca.MX(nx, nw - nx))]
+        for k in range(N):
+            off = k * (nx + nu)
+            grows.append(gap[:, k])
+            arows.append(ca.horzcat(ca.MX(nx, off), -Fx[:, k * nx:(k + 1) * nx], -Fu[:, k * nu:(k + 1) * nu],
+                                    ca.MX.eye(nx), ca.MX(nx, nw - off - 2 * nx - nu)))
+            if k in pc_out:
+                gk, Cx, Cu = pc_out[k]
+                r = gk.size1()
+                grows.append(gk)
+                arows.append(ca.horzcat(ca.MX(r, off), Cx, Cu, ca.MX(r, nw - off - nx - nu)))
+        Hc, grad, J = cost(Wm, Pmx)
+        return ca.Function("nmpc_qp_data_structured", [Wm, Pmx], [Hc, grad, ca.vertcat(*arows), ca.vertcat(*grows), J],
+                           ["w", "p"], ["H", "g", "A", "G", "J"])
 
     def rti_step(self, w: np.ndarray, p: np.ndarray) -> tuple[np.ndarray | None, dict]:
         """One Gauss-Newton SQP step from ``w`` (full step).
@@ -358,14 +488,18 @@ class MultipleShootingProblem:
         """
         H, grad, A, G, J = self.qp_data(w, p)
         Gv = np.array(G).ravel()
+        args = dict(h=H, g=grad, a=A, lba=self.lbg - Gv, uba=self.ubg - Gv, lbx=self.lbw - w, ubx=self.ubw - w)
+        if self._qp_duals is not None:  # the previous QP's multipliers (OSQP: warm_start_dual)
+            args["lam_a0"], args["lam_x0"] = self._qp_duals
         try:
-            sol = self.qp(h=H, g=grad, a=A, lba=self.lbg - Gv, uba=self.ubg - Gv, lbx=self.lbw - w, ubx=self.ubw - w)
+            sol = self.qp(**args)
             st = self.qp.stats()
             status = str(st.get("return_status", ""))
             d = np.array(sol["x"]).ravel()
             ok = bool(st.get("success", False)) and bool(np.all(np.isfinite(d)))
         except RuntimeError as exc:  # a QP crash is a failed step, not an exception to the loop
             st, status, ok, d = {}, f"exception: {exc}", False, None
+        self._qp_duals = (sol["lam_a"], sol["lam_x"]) if ok and self._warm_duals else None
         iters = st.get("iter_count", st.get("n_iter", -1))
         info = {"status": status, "success": ok, "cost": float(J), "iterations": int(iters if iters is not None else -1)}
         return (w + d if ok else None), info
@@ -456,6 +590,16 @@ class NMPCTracking:
         x, u = ca.SX.sym("x", m.nx), ca.SX.sym("u", m.nu)
         return ca.Function("F", [x, u], [scheme.step(x, u, ca.SX(0, 1), o.dt, ca.DM(self.p))[0]])
 
+    def _dynamics_jacobian(self) -> ca.Function | None:
+        """`_dynamics` with its Jacobians, ``(x, u) -> (x_next, A, B)``, by RK4 forward sensitivities.
+
+        None where a subclass overrides `_dynamics` (its map is then differentiated by AD).
+        """
+        if type(self)._dynamics is not NMPCTracking._dynamics:
+            return None
+        o, m = self.options, self.model
+        return rk4_sensitivities(m.f, self.p, o.dt, o.substeps, name="nmpc_rk4_sens")
+
     def _state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         m, ix, lim = self.model, self._ix, self.options.limits
         lo, hi = m.x.lower.copy(), m.x.upper.copy()
@@ -509,7 +653,9 @@ class NMPCTracking:
         return MultipleShootingProblem(
             self._dynamics(), m.nx, m.nu, o.horizon, self._nq, self._residuals, self._path_constraints,
             lo, hi, lim.u_lower, lim.u_upper, mode=o.mode, solver=o.solver, qpsol=o.qpsol, max_iter=o.max_iter,
-            regularization=o.regularization, qp_tolerance=o.qp_tolerance, max_cpu_time=o.max_cpu_time, hessian=o.resolved_hessian)
+            regularization=o.regularization, qp_tolerance=o.qp_tolerance, max_cpu_time=o.max_cpu_time,
+            hessian=o.resolved_hessian, qp_data=o.qp_data, codegen=o.codegen,
+            stage_jacobian=self._dynamics_jacobian() if o.mode == "rti" and o.qp_data == "structured" else None)
 
     # -- reference and guesses --
     def _reference(self, t: float, psi: float) -> np.ndarray:

@@ -1,12 +1,15 @@
 """NMPC (issue 5): option validation, the LQR limit, RTI -> full NLP, the failure path, closed loops.
 
-Closed loops longer than a few seconds are marked slow (the RTI step is ~50 ms on this machine);
-bench/nmpc.py and bench/nmpc_scenarios.py time and score them.
+Closed loops longer than a few seconds are marked slow; bench/nmpc.py and bench/nmpc_scenarios.py
+time and score them.
 """
 
 from __future__ import annotations
 
 from dataclasses import replace
+
+import shutil
+import warnings
 
 import casadi as ca
 import numpy as np
@@ -37,7 +40,8 @@ def _start(offset=0.5):
                                 dict(max_iter=0), dict(substeps=0), dict(hessian="bfgs"),
                                 dict(max_cpu_time=-1.0), dict(hessian="gauss-newton", mode="nlp"),
                                 dict(hessian="exact", mode="rti"), dict(regularization=-1.0),
-                                dict(reinit_after=0), dict(init_iterations=-1), dict(qp_tolerance=0.0)])
+                                dict(reinit_after=0), dict(init_iterations=-1), dict(qp_tolerance=0.0),
+                                dict(qp_data="sparse"), dict(codegen=1)])
 def test_bad_options_raise(kw):
     with pytest.raises(ConfigError):
         NMPCOptions(**kw)
@@ -109,9 +113,9 @@ def test_lqr_terminal_cost_gives_the_lqr_first_move():
         return ca.vertcat(*[ca.mtimes(ca.DM(Lq), X[k]) for k in range(N)], *[ca.mtimes(ca.DM(Lr), U[k]) for k in range(N)],
                           ca.mtimes(ca.DM(Lp), X[N]))
 
-    for qpsol in ("qrqp", "osqp"):
+    for qpsol, qp_data in (("qrqp", "structured"), ("osqp", "structured"), ("osqp", "monolithic")):
         pb = MultipleShootingProblem(step, 2, 1, N, 0, residuals, lbu=[-100.0], ubu=[100.0], mode="rti",
-                                     qpsol=qpsol, regularization=0.0, qp_tolerance=1e-10)
+                                     qpsol=qpsol, regularization=0.0, qp_tolerance=1e-10, qp_data=qp_data)
         x0 = np.array([1.0, -0.5])
         w, st = pb.rti_step(np.zeros(pb.nw), x0)
         assert st["success"], st["status"]
@@ -194,3 +198,50 @@ def test_rti_closed_loop_on_the_circle_from_an_offset():
     e = ds.info_position_error.values
     assert e[-50:].max() < 0.05  # issue 5 goal: 5 cm, held over the last second
     assert int(ds.info_failures.values[-1]) == 0
+
+
+def _qp_data_dense(pb, w, p):
+    return [np.array(ca.densify(v)) for v in pb.qp_data(w, p)]
+
+
+@pytest.mark.parametrize("codegen", [False, True])
+def test_structured_qp_data_equal_the_monolithic_reference(codegen):
+    """The mapped stage function (RK4 forward sensitivities), compiled or in the VM, gives the same QP data.
+
+    Outside truth: the monolithic implementation (AD of the whole-horizon SX graph of the OCP
+    layer's RK4).  Same arithmetic in a different evaluation order, so the outputs agree to rounding:
+    1e-12 relative to each output's largest entry (observed: 0 for H, g, G, J and 2e-16 for A).
+    Evaluated at the converged plan on the circle with the slip constraints on (path-constraint
+    blocks present) and at a perturbed point (gaps and nonzero gradients).
+    """
+    if codegen and shutil.which("gcc") is None and shutil.which("cc") is None:
+        pytest.skip("no C compiler")
+    base = NMPCOptions(horizon=8, init_iterations=3)
+    ref = NMPCTracking(PRED, circle_trajectory(R, V), replace(base, qp_data="monolithic"))
+    fast = NMPCTracking(PRED, circle_trajectory(R, V), replace(base, codegen=codegen))
+    assert fast.problem.codegen == codegen
+    assert fast.problem.ng == ref.problem.ng and np.array_equal(fast.problem.lbg, ref.problem.lbg)
+    x0 = _start()
+    ref.reset(0.0, x0)
+    p = ref._parameters(0.0, x0)
+    rng = np.random.default_rng(0)
+    for w in (ref._w, ref._w + 1e-3 * rng.standard_normal(ref._w.size)):
+        for name, a, b in zip("H g A G J".split(), _qp_data_dense(fast.problem, w, p), _qp_data_dense(ref.problem, w, p)):
+            assert a.shape == b.shape
+            assert np.max(np.abs(a - b)) <= 1e-12 * max(np.max(np.abs(b)), 1e-300), name  # rounding only
+    assert fast.problem.qp_data.sparsity_out(2) == ref.problem.qp_data.sparsity_out(2)  # same QP structure
+
+
+def test_codegen_without_compiler_falls_back_to_the_vm(monkeypatch):
+    """No C compiler: `compile_function` warns and returns None, the problem keeps CasADi's VM."""
+    from singletrack.mpc.codegen import compile_function
+    monkeypatch.setenv("CC", "/nonexistent/cc")
+    x = ca.SX.sym("x", 2)
+    with pytest.warns(RuntimeWarning):
+        assert compile_function(ca.Function("f", [x], [x**2])) is None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        c = NMPCTracking(PRED, circle_trajectory(R, V), NMPCOptions(horizon=4, init_iterations=0))
+    assert not c.problem.codegen
+    u, info = c.step(0.0, _start())
+    assert info["success"] and np.all(np.isfinite(u))
