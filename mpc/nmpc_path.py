@@ -32,18 +32,23 @@ order around the warm start's ``s_bar_k`` of each node (``delta = s - s_bar_k``)
 
 (`contouring_lag_errors`).  The RTI linearizes at ``delta = 0``, where the expansion gives the
 exact errors and their exact first derivatives: the Gauss-Newton QP is the one of the exact path,
-for any path with ``evaluate(s, order)`` (no symbolic path needed).  The heading target is expanded
+for any path with ``evaluate(s, order)`` (no symbolic path needed).  In mode ``"nlp"`` the
+expansion is exact only at the warm start; its error is O(delta^3), delta being at most the
+plan's drift within one step.  The heading target is expanded
 the same way, ``psi_P(s) ~ psi_P(s_bar) + delta (P' x P'')/|P'|^2``.
 
 Cost (a sum of squares, stage terms times dt), per node k::
 
-    w_con e_con^2 + w_lag e_lag^2 + w_prog (v_s - v_s,ref)^2 + w_acc a_s^2
+    w_con e_con^2 + w_lag e_lag^2 + w_prog (v_s - v_s,ref)^2 + w_acc a_s^2 + w_eps |eps|^2
     + w_speed (v_rx - v_s |P'|)^2 + w_heading (psi - psi_P)^2
     + w_roll (phi_b - atan(kappa (v_s |P'|)^2 / g))^2 + w_roll_rate dphi_b^2
     + sum_j w_u,j u_j^2 + sum_j w_du,j (u_j - u_j,prev)^2
 
-plus terminal contouring, lag, heading, roll and roll-rate terms.  The progress term is the
-least-squares form of the contouring-control reward: ``w (v_s - v_ref)^2 = -2 w v_ref v_s + w v_s^2
+plus terminal contouring, lag, heading, roll and roll-rate terms; ``eps = (eps_slip, eps_roll) >= 0``
+(controls) are the slacks of the soft constraints ``|lambda_feq|, |lambda_req| <= lateral_slip_max +
+eps_slip`` and ``|phi_b| <= roll_max + eps_roll`` on nodes 1..N-1 (`PathFollowingOptions.slack_weight`:
+hard ones made the QPs infeasible on agile-eight, and the failures cascaded into a fall).  The
+progress term is the least-squares form of the contouring-control reward: ``w (v_s - v_ref)^2 = -2 w v_ref v_s + w v_s^2
 + const`` is a linear reward on progress ``-2 w v_ref v_s`` plus a quadratic regularization; with
 ``v_ref`` at or above what the bounds allow it pushes the vehicle as fast as the roll and slip
 constraints permit.  ``v_s,ref = 1`` is the reference's own timing (the path parameter of
@@ -67,7 +72,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -82,15 +87,17 @@ __all__ = ["PathFollowingOptions", "NMPCPathFollowing", "contouring_lag_errors",
 
 NPAR = 8  # per-node path parameters: s_bar, X, Y, X', Y', X'', Y'', unwrapped heading
 
-#: QP solver of the default options.  On agile-eight (N = 40, 1 s, seed 0) OSQP (eps 1e-4 or 1e-5)
-#: returned "solved inaccurate" / "maximum iterations reached" on 32-35 of the first 50 steps, qrqp
-#: (CasADi's active-set QP) on none, at a similar step time (~0.1 s); qpOASES fell (homotopy
-#: reported infeasible QPs, 2 s per step).  See bench/nmpc_path.py.
-DEFAULT_QPSOL = "qrqp"
+#: A QP step whose result leaves the variable bounds by more than this many times
+#: `NMPCOptions.qp_tolerance` (in the variables' units: rad, m/s, 1) is a failed step.  OSQP meets
+#: bounds to about its eps (1e-4 by default, 3e-5 seen); qrqp returned "success" with steps 0.3 past
+#: the slip-ratio bounds and 2 rad past the roll bound (an infeasible QP), which this catches.
+BOUND_TOLERANCE_FACTOR = 10.0
 
-#: A QP step whose result leaves the variable bounds by more than this (in the variables' units:
-#: rad, m/s, 1) is a failed step; an active-set solution sits on its bounds to round-off (~1e-12).
-BOUND_TOLERANCE = 1e-6
+_BACKUP_QP_OPTIONS = {
+    "proxqp": {"proxqp": {"max_iter": 1000, "eps_abs": 1e-7, "backend": "sparse"}, "error_on_fail": False},
+    "osqp": {"osqp": {"verbose": False, "max_iter": 20000, "polish": True}, "error_on_fail": False},
+    "qrqp": {"print_iter": False, "print_header": False, "error_on_fail": False},
+}
 
 
 def contouring_lag_errors(X, Y, P, dP, ddP, delta=0.0):
@@ -187,11 +194,21 @@ class PathFollowingOptions:
     progress_acceleration : float
         Weight of ``a_s^2``.
     slack_weight : float
-        Weight of ``eps^2``, the slack of the lateral-slip constraints ``|lambda_feq|, |lambda_req| <=
-        lateral_slip_max + eps`` (nodes 1..N), 1/s.  Soft constraints keep the QP feasible when a
-        disturbance pushes the tires past the limit: with them hard, qrqp returned "success" with steps
-        leaving the input bounds by up to 0.3 (bench/nmpc_path.py).  0 makes them hard.  The roll and
-        steering bounds stay hard.
+        Weight of ``eps_slip^2 + eps_roll^2``, the slacks of the soft constraints ``|lambda_feq|,
+        |lambda_req| <= lateral_slip_max + eps_slip`` and ``|phi_b| <= roll_max + eps_roll`` (nodes
+        1..N-1; node N has the terminal roll cost only), 1/s (slip: 1, roll: rad).  Soft constraints keep
+        the QP feasible when a disturbance pushes the plan past a limit.  Measured on agile-eight
+        (N = 40, seed 0): hard slip constraints made OSQP fail ("maximum iterations reached",
+        "solved inaccurate") on 32 of the first 50 steps; with soft slips but a hard roll bound the
+        QPs turned infeasible from ~2 s and the motorcycle fell at 3-6 s; both soft: 0 fallbacks in
+        7 s.  Weight 1e6 made OSQP fail again (ill-conditioned QP); 1e4 prices a slip excess of 0.01
+        like a contouring error of 0.3 m.  0 makes both hard (the roll bound then a state bound on
+        nodes 1..N, as in `NMPCTracking`).  The steering bound stays hard.
+    backup_qpsol : str or None
+        A second `casadi.conic` plugin that re-solves the same QP when the first (`NMPCOptions.qpsol`)
+        fails, before the step counts as a failure (mode "rti"); None: no second try.  Measured on
+        agile-eight (N = 40, seed 0): OSQP reached its 4000 iterations on most steps from t = 1.9 s
+        and the motorcycle fell at 6 s; proxqp solved those QPs (at ~2x OSQP's time per step).
     s0 : float or None
         Initial path parameter; None: the projection of the initial position on the path, searched
         over ``[0, search_span]``.
@@ -210,7 +227,8 @@ class PathFollowingOptions:
     terminal_lag: float = 50.0
     progress: float = 10.0
     progress_acceleration: float = 1.0
-    slack_weight: float = 1e6
+    slack_weight: float = 1e4
+    backup_qpsol: str | None = "proxqp"
     s0: float | None = None
     search_span: float | None = None
     reproject_window: float = 2.0
@@ -228,6 +246,10 @@ class PathFollowingOptions:
             v = getattr(self, name)
             if not (v >= 0 and math.isfinite(v)):
                 raise ConfigError(f"PathFollowingOptions.{name} = {v!r}; accepted: finite >= 0")
+        bq = self.backup_qpsol
+        if bq is not None and not (isinstance(bq, str) and ca.has_conic(bq)):
+            raise ConfigError(f"PathFollowingOptions.backup_qpsol = {self.backup_qpsol!r}; accepted: None or an "
+                              "available casadi.conic plugin, e.g. 'proxqp', 'osqp', 'daqp'")
         if self.s0 is not None and not math.isfinite(self.s0):
             raise ConfigError(f"PathFollowingOptions.s0 = {self.s0!r}; accepted: finite or None")
         if self.search_span is not None and not (self.search_span > 0 and math.isfinite(self.search_span)):
@@ -247,7 +269,7 @@ class NMPCPathFollowing:
         the tau of (2.67).
     options : NMPCOptions, optional
         Horizon, dt, solver, limits and the weights shared with `NMPCTracking` (module docstring).
-        Default ``NMPCOptions(qpsol=DEFAULT_QPSOL)`` (qrqp: OSQP fails often on this problem).
+        Use OSQP (the default): qrqp returns "success" on QPs it did not solve (`_rti_step`).
     path_options : PathFollowingOptions, optional
     p : array_like, optional
         Prediction-model parameters.
@@ -255,8 +277,8 @@ class NMPCPathFollowing:
     Attributes
     ----------
     problem : MultipleShootingProblem
-        On the augmented state ``(x, s, v_s)`` (nx + 2) and control ``(u, a_s, eps)`` (nu + 2), ``eps``
-        the slack of the soft lateral-slip constraints.
+        On the augmented state ``(x, s, v_s)`` (nx + 2) and control ``(u, a_s, eps_slip, eps_roll)``
+        (nu + 3), the slacks of the soft lateral-slip and roll constraints.
     failures : int
         Failed steps so far (fallbacks).
     s, v_s : float
@@ -274,7 +296,7 @@ class NMPCPathFollowing:
             raise ConfigError(f"NMPCPathFollowing.path_options of type {type(path_options).__name__}; "
                               "accepted: PathFollowingOptions")
         self.model, self.path = model, path
-        self.options = options or NMPCOptions(qpsol=DEFAULT_QPSOL)
+        self.options = options or NMPCOptions()
         self.path_options = po = path_options or PathFollowingOptions()
         if po.s0 is None and po.search_span is None and getattr(path, "period", None) is None:
             raise ConfigError("NMPCPathFollowing: the path has no period; give PathFollowingOptions.s0 or search_span")
@@ -283,6 +305,12 @@ class NMPCPathFollowing:
         self._g = float(self.p[model.p.index("g")])  # m/s^2
         self.nx, self.nu = model.nx, model.nu
         self.problem = self._build_problem()
+        self._backup_qp = None
+        if self.options.mode == "rti" and po.backup_qpsol is not None:
+            qd = self.problem.qp_data
+            self._backup_qp = ca.conic("nmpc_path_qp_backup", po.backup_qpsol,
+                                       {"h": qd.sparsity_out(0), "a": qd.sparsity_out(2)},
+                                       _BACKUP_QP_OPTIONS.get(po.backup_qpsol, {"error_on_fail": False}))
         self._w = None
         self._u_prev = np.zeros(self.nu)
         self.failures = 0
@@ -295,11 +323,12 @@ class NMPCPathFollowing:
         scheme = build_interval(TranscriptionOptions(method="multiple-shooting", integrator="rk4",
                                                      substeps=o.substeps), m.f, None, np.ones(m.nx))
         x, u = ca.SX.sym("x", m.nx), ca.SX.sym("u", m.nu)
-        s, v, a, eps = ca.SX.sym("s"), ca.SX.sym("v_s"), ca.SX.sym("a_s"), ca.SX.sym("eps")
+        s, v, a = ca.SX.sym("s"), ca.SX.sym("v_s"), ca.SX.sym("a_s")
+        eps = ca.SX.sym("eps", 2)
         xn = scheme.step(x, u, ca.SX(0, 1), o.dt, ca.DM(self.p))[0]
         dt = o.dt
         # exact integration of the double integrator s'' = a_s (a_s held over the interval); the slack
-        # eps of the soft slip constraints does not enter the dynamics
+        # slacks eps of the soft slip and roll constraints do not enter the dynamics
         return ca.Function("F_path", [ca.vertcat(x, s, v), ca.vertcat(u, a, eps)],
                            [ca.vertcat(xn, s + dt * v + 0.5 * dt**2 * a, v + dt * a)])
 
@@ -307,22 +336,29 @@ class NMPCPathFollowing:
         m, ix, lim, po = self.model, self._ix, self.options.limits, self.path_options
         lo, hi = m.x.lower.copy(), m.x.upper.copy()
         lo[ix["sigma"]], hi[ix["sigma"]] = -lim.sigma_max, lim.sigma_max
-        lo[ix["phi_b"]], hi[ix["phi_b"]] = -lim.roll_max, lim.roll_max
+        soft = po.slack_weight > 0
+        if not soft:  # hard roll bound on nodes 1..N (else soft, in _path_constraints)
+            lo[ix["phi_b"]], hi[ix["phi_b"]] = -lim.roll_max, lim.roll_max
         lbx = np.concatenate([lo, [-np.inf, 0.0]])
         ubx = np.concatenate([hi, [np.inf, po.progress_rate_max]])
-        slack_hi = np.inf if po.slack_weight > 0 else 0.0  # weight 0: hard slip constraints
-        lbu = np.concatenate([lim.u_lower, [-po.progress_acceleration_max, 0.0]])
-        ubu = np.concatenate([lim.u_upper, [po.progress_acceleration_max, slack_hi]])
+        slack_hi = np.inf if soft else 0.0  # weight 0: hard constraints, slacks fixed at 0
+        lbu = np.concatenate([lim.u_lower, [-po.progress_acceleration_max, 0.0, 0.0]])
+        ubu = np.concatenate([lim.u_upper, [po.progress_acceleration_max, slack_hi, slack_hi]])
         return lbx, ubx, lbu, ubu
 
     def _path_constraints(self, k, xk, uk):
-        o = self.options
-        if k == 0 or not (o.slip_constraints or o.load_constraints):
+        o, inf = self.options, np.inf
+        if k == 0:
             return None  # node 0 is the measurement: constraining it could make the QP infeasible
         out = self.model.output_function(x=xk[: self.nx], u=uk[: self.nu], p=ca.DM(self.p))
         g, lb, ub = [], [], []
+        if self.path_options.slack_weight > 0:  # soft roll bound |phi_b| <= roll_max + eps_roll
+            phi, eps_r, rm = xk[self._ix["phi_b"]], uk[self.nu + 2], o.limits.roll_max
+            g += [phi - eps_r, phi + eps_r]
+            lb += [-inf, -rm]
+            ub += [rm, inf]
         if o.slip_constraints and math.isfinite(o.limits.lateral_slip_max):
-            s, eps, inf = o.limits.lateral_slip_max, uk[self.nu + 1], np.inf
+            s, eps = o.limits.lateral_slip_max, uk[self.nu + 1]
             # soft: |lambda| <= s + eps with eps >= 0 penalized (PathFollowingOptions.slack_weight)
             g += [out["lambda_feq"] - eps, out["lambda_feq"] + eps, out["lambda_req"] - eps, out["lambda_req"] + eps]
             lb += [-inf, -s, -inf, -s]
@@ -364,7 +400,7 @@ class NMPCPathFollowing:
             du = u[:nu] - (u_prev if k == 0 else U[k - 1][:nu])
             res += [sq * r(po.contouring) * e_con, sq * r(po.lag) * e_lag,
                     sq * r(po.progress) * (x[nx + 1] - po.progress_rate),
-                    sq * r(po.progress_acceleration) * u[nu], sq * r(po.slack_weight) * u[nu + 1],
+                    sq * r(po.progress_acceleration) * u[nu], sq * r(po.slack_weight) * u[nu + 1:nu + 3],
                     sq * r(wt.speed) * (x[ix["v_rx"]] - v_path),
                     sq * r(wt.heading) * e_psi,
                     sq * r(wt.roll) * (x[ix["phi_b"]] - roll_ref),
@@ -383,7 +419,7 @@ class NMPCPathFollowing:
         lbx, ubx, lbu, ubu = self._bounds()
         nq = NPAR * (o.horizon + 1) + self.nu
         return MultipleShootingProblem(
-            self._dynamics(), self.nx + 2, self.nu + 2, o.horizon, nq, self._residuals, self._path_constraints,
+            self._dynamics(), self.nx + 2, self.nu + 3, o.horizon, nq, self._residuals, self._path_constraints,
             lbx, ubx, lbu, ubu, mode=o.mode, solver=o.solver, qpsol=o.qpsol, max_iter=o.max_iter,
             regularization=o.regularization, qp_tolerance=o.qp_tolerance, max_cpu_time=o.max_cpu_time,
             hessian=o.resolved_hessian)
@@ -416,7 +452,7 @@ class NMPCPathFollowing:
         Xs[:, ix["v_rx"]] = np.maximum(v_path, 0.5)
         Xs[:, nx], Xs[:, nx + 1] = s_nodes, v0
         Xs[0, :nx] = x
-        Us = np.tile(np.concatenate([self._u_prev, [0.0, 0.0]]), (o.horizon, 1))
+        Us = np.tile(np.concatenate([self._u_prev, [0.0, 0.0, 0.0]]), (o.horizon, 1))
         w = np.clip(self.problem.join(Xs, Us), self.problem.lbw, self.problem.ubw)
         w[:nx] = x
         return w
@@ -430,16 +466,32 @@ class NMPCPathFollowing:
     def _rti_step(self, w: np.ndarray, pval: np.ndarray) -> tuple[np.ndarray | None, dict]:
         """`MultipleShootingProblem.rti_step` plus a bound check of its result.
 
-        qrqp reports "success" on an infeasible QP and returns a point outside the bounds (measured:
-        2 rad past the roll bound from a measured 75 deg roll); such a step is a failed step.
+        qrqp reports "success" on QPs it did not solve and returns points outside the bounds (measured:
+        2 rad past the roll bound from a measured 75 deg roll, 0.3 past the slip-ratio bounds on
+        agile-eight); such a step is a failed step.
         """
+        w_new, st = self._checked(self.problem.rti_step(w, pval))
+        st["backup_qp"] = False
+        if w_new is None and self._backup_qp is not None:
+            pb, first = self.problem, st["status"]
+            primary, pb.qp = pb.qp, self._backup_qp  # the same QP data through the second solver
+            try:
+                w_new, st = self._checked(pb.rti_step(w, pval))
+            finally:
+                pb.qp = primary
+            st["status"] = f"{self.options.qpsol}: {first}; {self.path_options.backup_qpsol}: {st['status']}"
+            st["backup_qp"] = True
+        return w_new, st
+
+    def _checked(self, result: tuple[np.ndarray | None, dict]) -> tuple[np.ndarray | None, dict]:
         pb = self.problem
-        w_new, st = pb.rti_step(w, pval)
+        w_new, st = result
+        st = dict(st)
         if w_new is not None:
             viol = float(max(np.max(pb.lbw - w_new), np.max(w_new - pb.ubw)))
-            if viol > BOUND_TOLERANCE:
+            if viol > BOUND_TOLERANCE_FACTOR * self.options.qp_tolerance:
                 w_new = None
-                st = dict(st, status=f"{st['status']}; step violates the bounds by {viol:.3g}", success=False)
+                st.update(status=f"{st['status']}; step violates the bounds by {viol:.3g}", success=False)
         return w_new, st
 
     # ------------------------------------------------------------------ Controller protocol
@@ -514,7 +566,7 @@ class NMPCPathFollowing:
         X, Y = float(x[self._ix["X"]]), float(x[self._ix["Y"]])
         e_con, e_lag = contouring_lag_errors(X, Y, d[0], d[1], d[2])
         info = {"solve_time": solve_time, "iterations": st["iterations"], "status": st["status"],
-                "success": ok, "fallback": not ok, "failures": self.failures,
+                "success": ok, "fallback": not ok, "failures": self.failures, "backup_qp": bool(st.get("backup_qp")),
                 "cost": st["cost"] if ok else float("nan"),
                 "tau": s0, "tau_dot": v0, "X_ref": float(d[0, 0]), "Y_ref": float(d[0, 1]),
                 "position_error": float(math.hypot(X - d[0, 0], Y - d[0, 1])),

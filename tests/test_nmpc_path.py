@@ -45,7 +45,8 @@ class _Circle:
 @pytest.mark.parametrize("kw", [dict(progress_rate=-0.1), dict(progress_rate=2.0, progress_rate_max=1.5),
                                 dict(progress_rate_max=0.0), dict(progress_acceleration_max=float("inf")),
                                 dict(lag=-1.0), dict(contouring=float("nan")), dict(s0=float("inf")),
-                                dict(search_span=0.0), dict(reproject_window=-1.0)])
+                                dict(search_span=0.0), dict(reproject_window=-1.0),
+                                dict(slack_weight=-1.0), dict(backup_qpsol="gurobi-not-here")])
 def test_bad_path_options_raise(kw):
     with pytest.raises(ConfigError):
         PathFollowingOptions(**kw)
@@ -104,15 +105,19 @@ def _scenario(name):
     return spec, ref, scenario_initial_state(PLANT, ref, spec)
 
 
-def test_infeasible_step_triggers_the_fallback_and_progress_stays_monotone():
+@pytest.mark.parametrize("qpsol", ["osqp", "qrqp"])
+def test_infeasible_step_triggers_the_fallback_and_progress_stays_monotone(qpsol):
     """A measured roll of 75 deg rising at 2 rad/s cannot be within the 55 deg roll bound 50 ms later.
 
     The QP is infeasible: a flagged, counted fallback with a finite control in the limits, and the
-    path parameter still advances monotonically along the shifted plan.
+    path parameter still advances monotonically along the shifted plan.  OSQP reports the
+    infeasibility; qrqp reports "success" with a plan 2 rad past the roll bound, which the
+    controller's bound check must turn into a fallback.
     """
     _, ref, x0 = _scenario("eight-path")
-    opts = NMPCOptions(horizon=10, qpsol="qrqp")
-    c = NMPCPathFollowing(PRED, ref, opts)
+    opts = NMPCOptions(horizon=10, qpsol=qpsol)
+    # hard constraints (slack weight 0), no second QP solver: the QP itself must be infeasible
+    c = NMPCPathFollowing(PRED, ref, opts, PathFollowingOptions(slack_weight=0.0, backup_qpsol=None))
     c.reset(0.0, x0)
     x = x0.copy()
     x[3], x[4] = math.radians(75.0), 2.0
@@ -125,6 +130,19 @@ def test_infeasible_step_triggers_the_fallback_and_progress_stays_monotone():
         assert np.all(u >= opts.limits.u_lower) and np.all(u <= opts.limits.u_upper)
         taus.append(info["tau"])
     assert np.all(np.diff(taus) > 0)  # the plan advanced at v_s ~ 1: strictly increasing
+
+
+def test_nan_measurement_is_a_fallback_not_a_nan_control():
+    """A NaN in the measurement (a sensor glitch) makes the QP data NaN: the step falls back, u stays finite."""
+    _, ref, x0 = _scenario("eight-path")
+    opts = NMPCOptions(horizon=10)
+    c = NMPCPathFollowing(PRED, ref, opts)
+    c.reset(0.0, x0)
+    x = x0.copy()
+    x[5] = np.nan  # v_rx
+    u, info = c.step(0.02, x)
+    assert info["fallback"] and info["failures"] == 1
+    assert np.all(np.isfinite(u)) and np.all(u >= opts.limits.u_lower) and np.all(u <= opts.limits.u_upper)
 
 
 def _distance_to_path(ds, ref, s_hi):
@@ -149,7 +167,7 @@ def test_closed_loop_on_eight_path_short_run():
     noise = MeasurementNoise.dissertation(PLANT)
     sim = dict(control_period=0.02, noise=noise, seed=0, integrator=IntegratorOptions("rk4", substeps=2),
                stop_when=roll_limit(PLANT, 60.0))
-    ctrl = NMPCPathFollowing(PRED, ref, NMPCOptions(horizon=15, qpsol="qrqp"))
+    ctrl = NMPCPathFollowing(PRED, ref, NMPCOptions(horizon=15))
     ds = simulate(PLANT, ctrl, x0, T, 0.005, **sim)
     assert float(ds.time[-1]) == pytest.approx(T)  # no fall
     tau = ds.info_tau.values
@@ -169,8 +187,8 @@ def test_closed_loop_on_eight_path_short_run():
 def test_agile_eight_two_laps_without_a_fall():
     """Two laps of the agile "8" (2.67) (tau = 16), where tracking it in time falls (63 deg of roll needed).
 
-    The self-paced NMPC must stay up (|phi_b| < 60 deg), keep its planned roll bound on the plant within
-    the 5 deg the plan-to-plant mismatch allows, stay within 0.5 m of the path, and progress monotonically.
+    The self-paced NMPC must stay up (|phi_b| < 60 deg), progress monotonically through two laps, and stay
+    within 0.5 m of the path (the lane-keeping scale; the issue's success criterion is 5 m).
     """
     _, ref, x0 = _scenario("agile-eight")
     ctrl = NMPCPathFollowing(PRED, ref)
