@@ -440,8 +440,8 @@ def _sampling(system: ClosedLoop, **kw) -> Region:
     d, nb = tree.query((X0 - lo) / (hi - lo), k=min(5, N))
     bnd = X0[ok & ~np.all(ok[nb], axis=1)]
     stats = {"n_samples": N, "n_converged": int(ok.sum()), "fraction": float(frac),
-             "fraction_ci95": [float(centre - half), float(centre + half)],
-             "area_ci95": [float((centre - half) * vol), float((centre + half) * vol)],
+             "fraction_ci95": [float(max(centre - half, 0.0)), float(min(centre + half, 1.0))],
+             "area_ci95": [float(max(centre - half, 0.0) * vol), float(min(centre + half, 1.0) * vol)],
              "grid": grid, "t_final": t_final, "dt": dt, "tol": tol,
              "samples_per_second": float(N / wall)}
     return Region("sampling", system.name, member, bnd, float(frac * vol), False, stats, wall)
