@@ -12,6 +12,9 @@ SteerStepController
     The demo's steer step into a steady turn (`singletrack.mpc.steer_step`).
 NMPCTracking
     Nonlinear MPC trajectory tracking, full NLP or real-time iteration (`singletrack.mpc.nmpc`).
+NMPCPathFollowing, PathFollowingOptions
+    Nonlinear MPC path following: contouring and lag errors, progress reward, the path parameter
+    as a state (`singletrack.mpc.nmpc_path`).
 DiscreteEKF, run_rider_filter, strapdown
     The extended Kalman filter over a `Model` and the Ch.5 rider filter (`singletrack.mpc.estimation`).
 """
@@ -28,6 +31,7 @@ from singletrack.mpc.estimation import (
 )
 from singletrack.mpc.eic import EICGains, EICLimits, EICTracking
 from singletrack.mpc.nmpc import NMPCOptions, NMPCTracking
+from singletrack.mpc.nmpc_path import NMPCPathFollowing, PathFollowingOptions
 from singletrack.mpc.simulate import Disturbance, MeasurementNoise, SimulationWarning, Termination, simulate
 from singletrack.mpc.steer_step import SteerStepController, SteerStepOptions
 from singletrack.mpc.velocity_field import VelocityFieldOptions, VelocityFieldPathFollowing
@@ -38,6 +42,6 @@ __all__ = [
     "EICTracking", "EICGains", "EICLimits",
     "VelocityFieldPathFollowing", "VelocityFieldOptions",
     "SteerStepController", "SteerStepOptions",
-    "NMPCTracking", "NMPCOptions",
+    "NMPCTracking", "NMPCOptions", "NMPCPathFollowing", "PathFollowingOptions",
     "DiscreteEKF", "EKFOptions", "FilterResult", "RiderFilterOptions", "run_rider_filter", "strapdown", "nees",
 ]

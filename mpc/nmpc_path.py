@@ -207,8 +207,9 @@ class PathFollowingOptions:
     backup_qpsol : str or None
         A second `casadi.conic` plugin that re-solves the same QP when the first (`NMPCOptions.qpsol`)
         fails, before the step counts as a failure (mode "rti"); None: no second try.  Measured on
-        agile-eight (N = 40, seed 0): OSQP reached its 4000 iterations on most steps from t = 1.9 s
-        and the motorcycle fell at 6 s; proxqp solved those QPs (at ~2x OSQP's time per step).
+        agile-eight (N = 40, seed 0, hard roll bound): OSQP reached its 4000 iterations on most steps
+        from t = 1.9 s, and proxqp solved about half of those QPs.  With the soft bounds the second
+        try ran on 1 of 993 steps of two agile-eight laps (bench/nmpc_path.py), and made it succeed.
     s0 : float or None
         Initial path parameter; None: the projection of the initial position on the path, searched
         over ``[0, search_span]``.
