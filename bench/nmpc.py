@@ -169,7 +169,8 @@ def main() -> None:
         pb.qp_data, pb.qp = pb.qp_data.fn, pb.qp.fn
     pair = paired(problems, points[:: max(1, len(points) // 100)])
     for n, r in pair.items():
-        print(f"paired {n:17s} step wall {1e3 * r['step_median_s']:7.2f} ms  cpu {1e3 * r['step_cpu_median_s']:7.2f} ms  "
+        print(f"paired {n:17s} step wall {1e3 * r['step_median_s']:7.2f} ms  "
+              f"cpu {1e3 * r['step_cpu_median_s']:7.2f} ms  "
               f"qp_data {1e3 * r['qp_data_median_s']:7.2f} ms" + "".join(
                   f"  {k.split('_over_this_')[1]} {v:.1f}x" for k, v in r.items() if "_over_this_" in k))
     rti, full, mono = runs["rti_osqp"], runs["full_ipopt"], runs["rti_monolithic"]

@@ -61,17 +61,19 @@ monolithic QP-data function produced 127 MB of C and was abandoned): not real ti
 
 Making the RTI step fast (bench/nmpc.py, all variants in one process)
 --------------------------------------------------------------------
-The monolithic QP-data function (the whole horizon as one SX graph, ~4.9 million VM instructions at
-N = 40) took ~24-36 ms.  The structured evaluation writes the dynamics as ONE stage function: the
-RK4 map of the interval with its Jacobians by forward sensitivity propagation through
-``f_j(x, u) -> (f, df/dx, df/du)`` (3153 SX instructions, the sparse model Jacobian), chained in MX,
-so the body of ``f_j`` exists once; it is mapped over the N stages, as are the identical
-path-constraint functions, and the banded constraint Jacobian is assembled from the blocks.  In the
-VM this alone is ~2x faster (~10-17 ms); the stage map's C code is ~120 kB, the whole QP-data function compiles in ~5 s (gcc -O1, cached)
-and runs in ~1.1-1.3 ms, the same numbers to rounding (tests/test_nmpc.py).  The QP (OSQP, 448 variables,
-406 constraints) then dominates; warm-starting its multipliers and rho = 1 halve its time.  HPIPM
-(stage-wise Riccati) is not usable as is: the input-rate terms couple ``u_{k-1}`` and ``u_k`` in
-the Hessian, outside HPIPM's stage-wise cost.
+The monolithic QP-data function (the whole horizon as one SX graph, 4.9 million VM instructions at
+N = 40) took 24-76 ms depending on the machine's load.  The structured evaluation writes the
+dynamics as ONE stage function: the interval's RK4 map with its Jacobians by forward sensitivity
+propagation through ``f_j(x, u) -> (f, df/dx, df/du)`` (3153 SX instructions; the model Jacobian is
+sparse), chained in MX so that the body of ``f_j`` exists once; it is mapped over the N stages, as
+is each group of identical path-constraint functions, and the banded constraint Jacobian is
+assembled from the blocks (same numbers to rounding, tests/test_nmpc.py).  In the VM this alone
+halves the QP-data time; compiled to C (~5 s of gcc -O1 once, cached) it is 37x faster than the
+monolithic VM evaluation (paired replay in bench/nmpc.py, ~1.1-2 ms).  The QP (OSQP, 448 variables,
+406 constraints) then dominates the step: warm-starting its multipliers and rho = 1 cut its CPU time
+from ~3.1 to ~1.7 ms (median over 179 recorded eight-tracking QPs).  HPIPM, with the previous input
+carried as a state to make the input-rate cost stage-wise, took 4.1 ms on the same QPs (CasADi
+interface), so OSQP stays.
 """
 
 from __future__ import annotations
@@ -703,6 +705,7 @@ class NMPCTracking:
         x0 = np.asarray(x0, dtype=float)
         self._u_prev = np.zeros(self.model.nu)
         self._u_prev[2] = -0.001  # light traction holds the speed against drag
+        self.problem._qp_duals = None  # no QP warm start from another run
         self._w = self._converged_plan(t0, x0)
         self._t_plan = float(t0)
         self._lam_g = None

@@ -220,16 +220,25 @@ def test_structured_qp_data_equal_the_monolithic_reference(codegen):
     ref = NMPCTracking(PRED, circle_trajectory(R, V), replace(base, qp_data="monolithic"))
     fast = NMPCTracking(PRED, circle_trajectory(R, V), replace(base, codegen=codegen))
     assert fast.problem.codegen == codegen
-    assert fast.problem.ng == ref.problem.ng and np.array_equal(fast.problem.lbg, ref.problem.lbg)
+    problems = [fast.problem]
+    if not codegen:  # also the structured path without the sensitivity function: AD of the step
+        lo, hi = fast._state_bounds()
+        lim = base.limits
+        problems.append(MultipleShootingProblem(
+            fast._dynamics(), PRED.nx, PRED.nu, base.horizon, fast._nq, fast._residuals, fast._path_constraints,
+            lo, hi, lim.u_lower, lim.u_upper, mode="rti", regularization=base.regularization))
     x0 = _start()
     ref.reset(0.0, x0)
     p = ref._parameters(0.0, x0)
     rng = np.random.default_rng(0)
-    for w in (ref._w, ref._w + 1e-3 * rng.standard_normal(ref._w.size)):
-        for name, a, b in zip("H g A G J".split(), _qp_data_dense(fast.problem, w, p), _qp_data_dense(ref.problem, w, p)):
-            assert a.shape == b.shape
-            assert np.max(np.abs(a - b)) <= 1e-12 * max(np.max(np.abs(b)), 1e-300), name  # rounding only
-    assert fast.problem.qp_data.sparsity_out(2) == ref.problem.qp_data.sparsity_out(2)  # same QP structure
+    for pb in problems:
+        assert pb.ng == ref.problem.ng and np.array_equal(pb.lbg, ref.problem.lbg)
+        assert pb.qp_data.sparsity_out(2) == ref.problem.qp_data.sparsity_out(2)  # same QP structure
+        for w in (ref._w, ref._w + 1e-3 * rng.standard_normal(ref._w.size)):
+            pairs = zip("H g A G J".split(), _qp_data_dense(pb, w, p), _qp_data_dense(ref.problem, w, p))
+            for name, a, b in pairs:
+                assert a.shape == b.shape
+                assert np.max(np.abs(a - b)) <= 1e-12 * max(np.max(np.abs(b)), 1e-300), name  # rounding only
 
 
 def test_codegen_without_compiler_falls_back_to_the_vm(monkeypatch):
