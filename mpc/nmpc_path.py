@@ -79,6 +79,7 @@ import numpy as np
 
 from singletrack.errors import ConfigError
 from singletrack.models.core import Model
+from singletrack.mpc.codegen import rk4_sensitivities
 from singletrack.mpc.nmpc import MultipleShootingProblem, NMPCOptions
 from singletrack.ocp.paths import require_continuity
 from singletrack.ocp.transcription import TranscriptionOptions, build_interval
@@ -333,6 +334,20 @@ class NMPCPathFollowing:
         return ca.Function("F_path", [ca.vertcat(x, s, v), ca.vertcat(u, a, eps)],
                            [ca.vertcat(xn, s + dt * v + 0.5 * dt**2 * a, v + dt * a)])
 
+    def _dynamics_jacobian(self) -> ca.Function:
+        """`_dynamics` with its Jacobians, ``(x_aug, u_aug) -> (x_next, A, B)``, by RK4 forward sensitivities.
+
+        RK4 on the augmented ODE ``(f(x, u), v_s, a_s)`` is the map of `_dynamics`: RK4 is exact for
+        the double integrator ``s'' = a_s`` with ``a_s`` held (its solution is quadratic in t), so the
+        two agree to rounding (``tests/test_nmpc_path.py``).  This is the small stage function that
+        `MultipleShootingProblem` maps over the horizon and compiles to C.
+        """
+        o, m = self.options, self.model
+        nx, nu = m.nx, m.nu
+        x, u, p = ca.SX.sym("x", nx + 2), ca.SX.sym("u", nu + 3), ca.SX.sym("p", len(self.p))
+        f_aug = ca.Function("f_path_aug", [x, u, p], [ca.vertcat(m.f(x[:nx], u[:nu], p), x[nx + 1], u[nu])])
+        return rk4_sensitivities(f_aug, self.p, o.dt, o.substeps, name="nmpc_path_rk4_sens")
+
     def _bounds(self):
         m, ix, lim, po = self.model, self._ix, self.options.limits, self.path_options
         lo, hi = m.x.lower.copy(), m.x.upper.copy()
@@ -423,7 +438,8 @@ class NMPCPathFollowing:
             self._dynamics(), self.nx + 2, self.nu + 3, o.horizon, nq, self._residuals, self._path_constraints,
             lbx, ubx, lbu, ubu, mode=o.mode, solver=o.solver, qpsol=o.qpsol, max_iter=o.max_iter,
             regularization=o.regularization, qp_tolerance=o.qp_tolerance, max_cpu_time=o.max_cpu_time,
-            hessian=o.resolved_hessian)
+            hessian=o.resolved_hessian, qp_data=o.qp_data, codegen=o.codegen,
+            stage_jacobian=self._dynamics_jacobian() if o.mode == "rti" and o.qp_data == "structured" else None)
 
     # ------------------------------------------------------------------ path data
     def _path_parameters(self, s_nodes: np.ndarray, psi: float) -> np.ndarray:

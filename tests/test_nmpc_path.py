@@ -105,6 +105,27 @@ def _scenario(name):
     return spec, ref, scenario_initial_state(PLANT, ref, spec)
 
 
+def test_stage_sensitivities_are_the_interval_map_and_its_jacobian():
+    """The compiled stage function (RK4 on the augmented ODE) equals `_dynamics` and its AD Jacobian.
+
+    RK4 is exact for ``s'' = a_s`` with ``a_s`` held, so the two maps are the same arithmetic up to
+    rounding: agreement to 1e-12 relative (values ~10, Jacobian entries up to ~1e2).
+    """
+    _, ref, x0 = _scenario("eight-path")
+    c = NMPCPathFollowing(PRED, ref, NMPCOptions(horizon=5))
+    F, FJ = c._dynamics(), c._dynamics_jacobian()
+    xs, us = ca.MX.sym("x", c.nx + 2), ca.MX.sym("u", c.nu + 3)
+    xn = F(xs, us)
+    ad = ca.Function("ad", [xs, us], [xn, ca.jacobian(xn, xs), ca.jacobian(xn, us)])
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        xa = np.concatenate([x0 + 0.05 * rng.standard_normal(c.nx), [1.3, 0.9]])
+        ua = np.array([0.2 * rng.standard_normal(), 0.01, 0.02, 0.3, 0.0, 0.0])
+        for a, b in zip(FJ(xa, ua), ad(xa, ua)):
+            a, b = np.asarray(a), np.asarray(b)
+            assert np.max(np.abs(a - b)) <= 1e-12 * max(1.0, np.max(np.abs(b)))
+
+
 @pytest.mark.parametrize("qpsol", ["osqp", "qrqp"])
 def test_infeasible_step_triggers_the_fallback_and_progress_stays_monotone(qpsol):
     """A measured roll of 75 deg rising at 2 rad/s cannot be within the 55 deg roll bound 50 ms later.
