@@ -32,10 +32,15 @@ What is shared by every run of one scenario
 
 Which controller does what
 --------------------------
-* ``nmpc``: `NMPCTracking` on a smooth-tire prediction model (``smooth`` for a
-  piecewise plant, ``coupled_smooth`` for a coupled one) tracking the
-  scenario's reference in time; for the two path scenarios the path
-  parameter of (2.66)/(2.67) is taken as time.
+* ``nmpc``: on a smooth-tire prediction model (``smooth`` for a piecewise
+  plant, ``coupled_smooth`` for a coupled one), with the NMPC's default
+  options (real-time iteration, N = 40, dt = 0.05 s; N = 20 with ``quick``):
+  `NMPCTracking` of the timed reference on ``eight-tracking``;
+  `NMPCPathFollowing` (contouring and lag errors, progress reward, the path
+  parameter as a state) on the path scenarios ``eight-path`` and
+  ``agile-eight``, where, like the velocity field, it paces itself and its
+  error is the distance to the path point ``P(s)`` it paces on
+  (``CompareOptions.nmpc_path_following = False``: `NMPCTracking` with tau = t).
 * ``eic``: `EICTracking`, the §2.5 baseline, tracking the same timed reference.
 * ``velocity-field``: `VelocityFieldPathFollowing` (§2.6.2) on the same curve,
   with ``tau`` in place of ``t`` (self-paced), in the ``"augmented"`` variant
@@ -45,10 +50,11 @@ Which controller does what
   ``eight-tracking`` this is "the velocity field on the same path": it follows
   the "8" but paces itself instead of keeping the trajectory's timing.
 
-The position error of the velocity field is its distance to ``X_d(tau)``, the
-path point it is pacing on, while that of EIC and NMPC is the distance to
-``X_d(t)``: the first is a path-following error, the second a tracking error;
-the report says so beside the table.  The lap time of a tracking controller
+The position error of the velocity field (and of the path-following NMPC) is
+the distance to the path point it is pacing on, ``X_d(tau)``, while that of
+EIC (and of the tracking NMPC) is the distance to ``X_d(t)``: the first is a
+path-following error, the second a tracking error; the report says so beside
+the table.  The lap time of a tracking controller
 is the reference period whenever the run lasted that long (`metrics`).
 
 Robustness set (`ROBUSTNESS_CASES`)
@@ -83,6 +89,7 @@ from singletrack.models import IntegratorOptions, motorcycle
 from singletrack.models.core import Model
 from singletrack.mpc.eic import EICTracking
 from singletrack.mpc.nmpc import NMPCOptions, NMPCTracking
+from singletrack.mpc.nmpc_path import NMPCPathFollowing
 from singletrack.mpc.simulate import MeasurementNoise, Termination, roll_limit, simulate
 from singletrack.mpc.velocity_field import VelocityFieldOptions, VelocityFieldPathFollowing
 
@@ -100,6 +107,7 @@ __all__ = [
     "run_success",
     "input_rate_rms",
     "run_case",
+    "nmpc_is_path_following",
     "nominal_t_final",
     "robustness_t_final",
     "compare_scenario",
@@ -249,6 +257,10 @@ class CompareOptions:
         Success needs a maximum position error below this, m.
     save_datasets : bool
         Write the nominal runs as ``trajectory_<controller>.nc``.
+    nmpc_path_following : bool
+        On the path scenarios (``eight-path``, ``agile-eight``) the ``nmpc`` is
+        `NMPCPathFollowing` (contouring/lag cost, progress as a state); False:
+        `NMPCTracking` of the path with tau = t there too.
     """
 
     t_final: float | None = None
@@ -261,6 +273,7 @@ class CompareOptions:
     fall_roll_deg: float = 60.0
     error_limit_m: float = 5.0
     save_datasets: bool = True
+    nmpc_path_following: bool = True
 
     def __post_init__(self) -> None:
         for name in ("t_final", "robustness_t_final"):
@@ -387,6 +400,11 @@ def _native_output_to(log: Path | None, label: str = "") -> Iterator[None]:
                     fh.writelines(head)
 
 
+def nmpc_is_path_following(scenario: str, options: CompareOptions) -> bool:
+    """Whether the ``nmpc`` of ``scenario`` is `NMPCPathFollowing` (path scenarios) or `NMPCTracking`."""
+    return options.nmpc_path_following and SCENARIOS[scenario].default_controller == "velocity-field"
+
+
 def _prediction_tire(tire: str) -> str:
     return {"piecewise": "smooth", "coupled": "coupled_smooth"}.get(tire, tire)
 
@@ -394,7 +412,10 @@ def _prediction_tire(tire: str) -> str:
 def _make_controller(kind: str, scenario: str, plant: Model, reference, options: CompareOptions):
     spec = SCENARIOS[scenario]
     if kind == "nmpc":
-        return NMPCTracking(motorcycle(tire=_prediction_tire(spec.tire)), reference, options.nmpc)
+        prediction = motorcycle(tire=_prediction_tire(spec.tire))
+        if nmpc_is_path_following(scenario, options):
+            return NMPCPathFollowing(prediction, reference, options.nmpc)
+        return NMPCTracking(prediction, reference, options.nmpc)
     if kind == "eic":
         return EICTracking(plant, reference)
     if kind == "velocity-field":
@@ -547,6 +568,8 @@ class ScenarioComparison:
             "scenario": self.scenario, "quick": self.quick, "seed": self.seed,
             "plant_tire": SCENARIOS[self.scenario].tire,
             "nmpc_prediction_tire": _prediction_tire(SCENARIOS[self.scenario].tire),
+            "nmpc_controller": ("NMPCPathFollowing" if nmpc_is_path_following(self.scenario, o)
+                                else "NMPCTracking"),
             "dt_s": o.dt, "control_period_s": o.control_period, "rk4_substeps": o.substeps,
             "actuator_limits": {k: list(v) for k, v in ACTUATOR_LIMITS.items()},
             "noise": "§2.6.3 (MeasurementNoise.dissertation)", "vf_variant": o.vf_variant,

@@ -201,10 +201,11 @@ Notes
 - Same plant (exact {tire} tires), same §2.6.3 noise (seed {seed}), same start (on the reference at
   its speed), same plant-side actuator limits (omega_sigma in [-1, 1] 1/s, lambda_fs in [0, 0.1] (front brakes
   only), lambda_rs in [-0.1, 0.1]), dt = {dt:g} s, {hz:g} Hz sample-and-hold, fall at |phi_b| > {fall:g} deg.
-- NMPC: `NMPCTracking` ({nmpc}) on the `{ptire}` prediction model, tracking the reference in time.
-  EIC tracks the same timed reference. The velocity field ({vf} variant) follows the same curve with tau in
-  place of t, so its position error is a *path-following* error (to X_d(tau)), EIC's and NMPC's a *tracking*
-  error (to X_d(t)); its lap time is the time tau takes to advance one period.
+- NMPC: `{nmpc_cls}` ({nmpc}) on the `{ptire}` prediction model, {nmpc_task}.
+  EIC tracks the timed reference X_d(t). The velocity field ({vf} variant) follows the same curve with tau in
+  place of t. The position error of a path follower is a *path-following* error (to the point X_d(tau) it paces
+  on), that of a tracker a *tracking* error (to X_d(t)); a path follower's lap time is the time its path
+  parameter takes to advance one period.
 - Lap time of a tracking controller = the reference period when the run lasted that long.
 - Control effort: time mean of (omega_sigma/1)^2 + (lambda_fs/0.1)^2 + (lambda_rs/0.1)^2; input rate: RMS of the
   same normalized inputs' change per control period, per second.
@@ -255,7 +256,10 @@ def write_scenario_report(comp, out) -> Path:
                           fall=o.fall_roll_deg, err=o.error_limit_m, ptire=meta["nmpc_prediction_tire"],
                           nmpc=f"{n.mode}, N = {n.horizon}, dt = {n.dt:g} s, "
                                f"{n.qpsol if n.mode == 'rti' else n.solver}",
-                          vf=o.vf_variant, t_rob=t_rob), "",
+                          vf=o.vf_variant, t_rob=t_rob, nmpc_cls=meta["nmpc_controller"],
+                          nmpc_task=("following the path with its own progress (contouring/lag cost)"
+                                     if meta["nmpc_controller"] == "NMPCPathFollowing"
+                                     else "tracking the reference in time")), "",
             "## Figures", ""]
     for f in figures:
         text += [f"![{f.stem}]({f.name})", ""]

@@ -258,3 +258,20 @@ def test_cli_helpers_parse_and_run(tmp_path, capsys):
     assert printed.startswith("eight-path: eic: ") and "report.md" in printed
     assert json.loads((tmp_path / "comparison.json").read_text())["eic"]["robustness_success_rate"] is None
     assert parser.parse_args([]).scenario == "all"
+
+
+def test_nmpc_is_path_following_on_the_path_scenarios(monkeypatch):
+    built = []
+
+    class Fake:
+        def __init__(self, model, reference, options):
+            built.append((type(self).__name__, model.name, options.horizon))
+
+    monkeypatch.setattr(compare, "NMPCPathFollowing", type("NMPCPathFollowing", (Fake,), {}))
+    monkeypatch.setattr(compare, "NMPCTracking", type("NMPCTracking", (Fake,), {}))
+    o = CompareOptions()
+    for sc in ("eight-tracking", "eight-path", "agile-eight"):
+        compare._make_controller("nmpc", sc, motorcycle(tire="piecewise"), None, o)
+    assert [b[0] for b in built] == ["NMPCTracking", "NMPCPathFollowing", "NMPCPathFollowing"]
+    assert not compare.nmpc_is_path_following("eight-path", CompareOptions(nmpc_path_following=False))
+    assert compare.quick_options().nmpc.horizon == compare.QUICK_NMPC_HORIZON  # the quick demo's shorter horizon
