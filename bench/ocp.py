@@ -1,11 +1,18 @@
 """OCP benchmark: agile-eight-laptime with Ipopt, FATROP and a naive CasADi Opti formulation, in one process.
 
-For each N: solve time, iterations, lap time and status of
-* ``OCP`` + Ipopt (Radau-3 and multiple shooting RK4),
-* ``OCP`` + FATROP (same NLPs; when the plugin is present),
+A reference optimum is computed first (`run_maneuver` with mesh refinement,
+N = 40 -> 80).  For each N, every solver starts from that reference,
+interpolated onto its mesh (the same primal start for all), and each solve's
+wall time is capped (Ipopt ``max_wall_time``; FATROP by ``max_iter``):
+
+* ``OCP`` (Radau-3, stage-wise layout) + Ipopt,
+* ``OCP`` (same NLP) + FATROP (structure detection "manual"),
 * a plain ``casadi.Opti`` multiple-shooting RK4 formulation written here
-  (the baseline of the ratios), started from the same kinematic guess.
-All start from the homotopy's tracking solution where it succeeded.
+  (no scaling, no stage ordering) + Ipopt: the baseline of the ratios.
+
+Reported per N: solve time, iterations, lap time, status; ratios
+``ipopt/fatrop`` time and ``opti/ours`` time, and the relative lap-time
+difference of FATROP against Ipopt (the "same optimum" check).
 
 Usage: ``python bench/ocp.py [N ...]`` (default 50 100 200 400); writes bench/results/ocp.json.
 """
@@ -14,6 +21,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -21,16 +29,18 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from singletrack.ocp.maneuvers import ManeuverOptions, build_maneuver
-from singletrack.ocp.ocp import solver_available
-from singletrack.ocp.transcription import TranscriptionOptions
+from singletrack.ocp.maneuvers import ManeuverOptions, build_maneuver, run_maneuver
+from singletrack.ocp.ocp import InitialGuess, solver_available
 
 NAME = "agile-eight-laptime"
+WALL_CAP_S = 90.0  # per Ipopt solve: keeps the whole bench under ~20 min on 2 cores
+OPTI_WALL_CAP_S = 60.0  # the naive baseline rarely converges; its time per iteration is what we compare
+FATROP_MAX_ITER = 100  # FATROP has no wall-time option; 100 iterations measure its time per iteration
 
 
-def naive_opti(N: int, max_iter: int) -> dict:
+def naive_opti(N: int, guess: InitialGuess, max_iter: int) -> dict:
     """Same problem as a straightforward Opti multiple-shooting RK4 transcription (no scaling, no ordering)."""
-    ocp, md, guess = build_maneuver(NAME, ManeuverOptions(N=N, transcription="multiple-shooting"))
+    ocp, md, _ = build_maneuver(NAME, ManeuverOptions(N=N, transcription="multiple-shooting"))
     opti = ca.Opti()
     X = opti.variable(md.nx, N + 1)
     U = opti.variable(md.nu, N)
@@ -58,11 +68,13 @@ def naive_opti(N: int, max_iter: int) -> dict:
     opti.subject_to(X[md.x.index("tau"), N] == ocp.xf_lo[md.x.index("tau")])
     opti.subject_to(opti.bounded(ocp.T_bounds[0], T, ocp.T_bounds[1]))
     opti.minimize(T)
-    xg, ug = guess.at(np.linspace(0, 1, N + 1))
+    xg, _ = guess.at(np.linspace(0, 1, N + 1))
+    _, ug = guess.at((np.arange(N) + 0.5) / N)
     opti.set_initial(X, xg.T)
-    opti.set_initial(U, ug[:-1].T)
+    opti.set_initial(U, ug.T)
     opti.set_initial(T, guess.final_time)
-    opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes", "max_iter": max_iter})
+    opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes", "max_iter": max_iter,
+                                                  "max_wall_time": OPTI_WALL_CAP_S})
     t0 = time.perf_counter()
     try:
         sol = opti.solve()
@@ -71,51 +83,78 @@ def naive_opti(N: int, max_iter: int) -> dict:
         Tv, ok = float(opti.debug.value(T)), False
     wall = time.perf_counter() - t0
     st = opti.stats()
+    it = int(st.get("iter_count", -1))
     return {"method": "opti-naive-ms-rk4", "solver": "ipopt", "N": N, "status": st.get("return_status"),
-            "success": ok, "lap_time_s": Tv, "iterations": int(st.get("iter_count", -1)), "solve_time_s": wall}
+            "success": ok, "lap_time_s": Tv, "iterations": it, "solve_time_s": wall,
+            "time_per_iteration_s": wall / max(it, 1)}
 
 
-def ours(N: int, solver: str, transcription: str, max_iter: int) -> dict:
-    opts = ManeuverOptions(N=N, transcription=transcription, solver=solver, max_iter=max_iter)
-    ocp, md, guess = build_maneuver(NAME, opts)
-    res = ocp.solve(solver, {"max_iter": max_iter}, initial_guess=guess)
-    return {"method": TranscriptionOptions(method=transcription).label, "solver": solver, "N": N,
-            "status": res.status.value, "message": res.message, "success": res.success,
-            "lap_time_s": res.final_time, "iterations": res.iterations, "solve_time_s": res.wall_time_s,
-            "constraint_violation": res.constraint_violation}
+def ours(N: int, solver: str, guess: InitialGuess, max_iter: int) -> dict:
+    ocp, md, _ = build_maneuver(NAME, ManeuverOptions(N=N, solver=solver))
+    opts = {"max_iter": max_iter, "max_wall_time": WALL_CAP_S} if solver == "ipopt" else {"max_iter": FATROP_MAX_ITER}
+    res = ocp.solve(solver, opts, initial_guess=guess)
+    return {"method": "radau3", "solver": solver, "N": N, "status": res.status.value, "message": res.message,
+            "success": res.success, "lap_time_s": res.final_time, "iterations": res.iterations,
+            "solve_time_s": res.wall_time_s, "constraint_violation": res.constraint_violation,
+            "time_per_iteration_s": res.wall_time_s / max(res.iterations, 1)}
 
 
 def main(argv: list[str]) -> None:
     Ns = [int(a) for a in argv] or [50, 100, 200, 400]
     max_iter = 1000
-    rows = []
+    t0 = time.perf_counter()
+    ref = run_maneuver(NAME)
+    ref_row = {"method": "reference (run_maneuver, refined)", "N": ref.N, "status": ref.status.value,
+               "lap_time_s": ref.final_time, "mesh_history": ref.stats.get("mesh_history"),
+               "total_time_s": time.perf_counter() - t0}
+    print(json.dumps(ref_row, default=str), flush=True)
+    guess = InitialGuess(ref.t, ref.x, ref.u, ref.final_time)
+    rows = [ref_row]
     for N in Ns:
-        base = naive_opti(N, max_iter)
+        base = naive_opti(N, guess, max_iter)
         rows.append(base)
         print(json.dumps(base), flush=True)
+        _write(rows, Ns, partial=True)
         for solver in ("ipopt", "fatrop"):
             if not solver_available(solver):
                 rows.append({"solver": solver, "N": N, "skipped": "plugin missing"})
                 continue
-            for tr in ("radau", "multiple-shooting"):
-                r = ours(N, solver, tr, max_iter)
-                r["ratio_to_opti_naive"] = r["solve_time_s"] / base["solve_time_s"] if base["solve_time_s"] else math.nan
-                rows.append(r)
-                print(json.dumps(r), flush=True)
+            r = ours(N, solver, guess, max_iter)
+            r["ratio_opti_naive_to_this"] = base["solve_time_s"] / r["solve_time_s"] if r["solve_time_s"] else math.nan
+            rows.append(r)
+            print(json.dumps(r), flush=True)
+            _write(rows, Ns, partial=True)
+    ratios = _write(rows, Ns, partial=False)
+    print(json.dumps(ratios, indent=2))
+
+
+def _write(rows: list, Ns: list, partial: bool) -> dict:
+    """Ratios of ``rows``; writes bench/results/ocp.json through a temp file (after every row: a crash keeps them)."""
     ratios = {}
     for N in Ns:
-        for tr in ("radau3", "ms-rk4x1"):
-            ip = [r for r in rows if r.get("N") == N and r.get("method") == tr and r.get("solver") == "ipopt"]
-            fa = [r for r in rows if r.get("N") == N and r.get("method") == tr and r.get("solver") == "fatrop"]
-            if ip and fa:
-                ratios[f"N={N} {tr} ipopt/fatrop time"] = ip[0]["solve_time_s"] / fa[0]["solve_time_s"]
-    out = {"maneuver": NAME, "rows": rows, "ratios": ratios, "casadi": ca.__version__}
+        ip = [r for r in rows if r.get("N") == N and r.get("method") == "radau3" and r.get("solver") == "ipopt"]
+        fa = [r for r in rows if r.get("N") == N and r.get("method") == "radau3" and r.get("solver") == "fatrop"]
+        op = [r for r in rows if r.get("N") == N and r.get("method") == "opti-naive-ms-rk4"]
+        if ip and fa:
+            ratios[f"N={N} ipopt/fatrop time"] = ip[0]["solve_time_s"] / fa[0]["solve_time_s"]
+            ratios[f"N={N} fatrop vs ipopt lap time, relative"] = abs(fa[0]["lap_time_s"] - ip[0]["lap_time_s"]) \
+                / ip[0]["lap_time_s"]
+            ratios[f"N={N} both converged"] = bool(ip[0]["success"] and fa[0]["success"])
+            ratios[f"N={N} ipopt/fatrop time per iteration"] = ip[0]["time_per_iteration_s"] \
+                / fa[0]["time_per_iteration_s"]
+        if ip and op:
+            ratios[f"N={N} opti-naive/ipopt time"] = op[0]["solve_time_s"] / ip[0]["solve_time_s"]
+            ratios[f"N={N} opti-naive/ipopt time per iteration"] = op[0]["time_per_iteration_s"] \
+                / ip[0]["time_per_iteration_s"]
+    out = {"maneuver": NAME, "partial": partial, "wall_cap_s": WALL_CAP_S, "opti_wall_cap_s": OPTI_WALL_CAP_S,
+           "fatrop_max_iter": FATROP_MAX_ITER, "load_average": list(os.getloadavg()), "rows": rows,
+           "ratios": ratios, "casadi": ca.__version__}
     dest = Path(__file__).parent / "results" / "ocp.json"
     dest.parent.mkdir(exist_ok=True)
     tmp = dest.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(out, indent=2, default=str))
     tmp.replace(dest)
-    print(json.dumps(ratios, indent=2))
+    return ratios
 
 
 if __name__ == "__main__":

@@ -62,6 +62,46 @@ def test_steady_turn_roll_sign_matches_the_model():
     assert st.phi_b == pytest.approx(math.atan(36.0 * kappa / 9.81), rel=0.1)
 
 
+def test_load_loop_margin_matches_the_longitudinal_loop_in_closed_form():
+    # Upright (phi_b = 0), straight (sigma = 0), no side slip: only the longitudinal row of the loop couples,
+    # F_x = -(F_z / F_nom) f(lambda) and F_fz = F_static - (h_b / l) m a_Bx, so
+    # det(M + J_F G) / det(M) = 1 - (h_b / l) (f(lambda_fs) - f(lambda_rs)) / F_nom   (eq. 2.31).
+    from singletrack.models import tires
+    from singletrack.ocp.maneuvers import load_loop_margin_function
+
+    base = motorcycle(tire="smooth")
+    D = load_loop_margin_function(base)
+    P = dict(zip(base.parameter_names, base.p_default))
+    x = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 10.0, 0.0, 0.0])
+    for lam_f, lam_r in ((0.0, 0.0), (0.03, 0.0), (0.0, -0.05), (0.02, -0.04)):
+        f = [tires.smooth_piecewise_linear_force(lam, P["k_lambda"], P["lambda_sm"], P["lambda_max"], P["alpha_x"],
+                                                  1000.0) for lam in (lam_f, lam_r)]
+        expected = 1.0 - P["h_b"] / P["l"] * (f[0] - f[1]) / P["F_z_nominal"]
+        got = float(D(x, np.array([0.0, lam_f, lam_r]), np.asarray(base.p_default)))
+        # the same closed form evaluated two ways: agreement to rounding of a 3x3 determinant
+        assert got == pytest.approx(expected, abs=1e-9)
+    # front braking against rear traction near the peaks drives the loop through its singularity (D < 0)
+    assert float(D(x, np.array([0.0, 0.06, -0.06]), np.asarray(base.p_default))) < 0
+
+
+def test_lane_change_cone_envelope_matches_iso_3888_1_widths():
+    from singletrack.ocp.maneuvers import LaneChange, _lane_change_guess
+
+    lc = LaneChange()
+    w1, w3, w5 = lc.half_widths
+    # ISO 3888-1 lane widths (1.1, 1.2, 1.3) * width + 0.25 with a 0.8 m wide motorcycle
+    assert (2 * w1, 2 * w3, 2 * w5) == pytest.approx((1.13, 1.21, 1.29), abs=1e-12)
+    # mid-section values: the logistic blends (0.25 m) are exp(-7.5 / 0.25) ~ 1e-13 away at 7.5 m
+    for X, lo, hi in ((7.5, -w1, w1), (57.5, lc.offset - w3, lc.offset + w3), (102.5, -w5, w5),
+                      (30.0, -w1, lc.offset + w3), (82.5, -w5, lc.offset + w3)):
+        got = lc.edges(np.array(X))
+        assert float(got[0]) == pytest.approx(lo, abs=1e-6) and float(got[1]) == pytest.approx(hi, abs=1e-6)
+    # the default guess (cosine centreline) stays inside the cones everywhere
+    g = _lane_change_guess(motorcycle(tire="smooth"), lc, 12.0)
+    lo, hi = lc.edges(g.x[:, 0])
+    assert np.all(g.x[:, 1] >= lo - 1e-9) and np.all(g.x[:, 1] <= hi + 1e-9)
+
+
 def test_options_validation():
     with pytest.raises(ConfigError):
         ManeuverOptions(corridor=0.0)
@@ -84,14 +124,58 @@ def test_stage_layout_counts(agile):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="open: at N=40 the optimum solves but re-integration deviates by metres (mesh too "
-                          "coarse for the tire transients); N=120 from the default guess hit 2000 iterations", strict=False)
 def test_agile_eight_laptime_solves_and_verifies():
-    res = run_maneuver("agile-eight-laptime", N=40)
+    # default options: N = 40 from the kinematic guess, refined (doubling N) until the re-simulation verifies
+    res = run_maneuver("agile-eight-laptime")
     assert res.status in (Status.SOLVED, Status.ACCEPTABLE), res.message
-    v = res.verify(build_maneuver("agile-eight-laptime", ManeuverOptions(N=40))[1])
+    md = build_maneuver("agile-eight-laptime", ManeuverOptions(N=res.N))[1]
+    v = res.verify(md)
     assert max(v.max_state_deviation_by_name["X"], v.max_state_deviation_by_name["Y"]) < 0.01  # 1 cm (issue)
     assert math.degrees(v.max_state_deviation_by_name["phi_b"]) < 0.5  # 0.5 deg (issue)
+    # the refinement history ends with the mesh it returns, and records why it stopped
+    hist = res.stats["mesh_history"]
+    assert hist[-1]["N"] == res.N and hist[-1]["verify_position_m"] < 0.01
+    # every node's load-transfer loop stays on the physical side of its singularity (the margin constraint)
+    from singletrack.ocp.maneuvers import load_loop_margin_function
+
+    D = load_loop_margin_function(motorcycle(tire="smooth"))
+    d_min = min(float(D(res.x[k, :8], res.u[k, :3], res.p)) for k in range(res.N))
+    assert d_min >= ManeuverOptions().load_loop_margin - 1e-6  # Ipopt's constraint tolerance (1e-8) with slack
+
+
+@pytest.mark.slow
+def test_lane_change_solves_and_verifies():
+    res = run_maneuver("lane-change")
+    assert res.status in (Status.SOLVED, Status.ACCEPTABLE), res.message
+    md = build_maneuver("lane-change", ManeuverOptions(N=res.N))[1]
+    v = res.verify(md)
+    assert max(v.max_state_deviation_by_name["X"], v.max_state_deviation_by_name["Y"]) < 0.01  # 1 cm (issue)
+    assert math.degrees(v.max_state_deviation_by_name["phi_b"]) < 0.5  # 0.5 deg (issue)
+    # coasting: both slip ratios are held at zero on every interval
+    assert np.all(res.control("lambda_fs") == 0.0) and np.all(res.control("lambda_rs") == 0.0)
+    # the re-simulated path stays within the cones up to the verification error
+    from singletrack.ocp.maneuvers import LaneChange
+
+    lo, hi = LaneChange().edges(res.state("X"))
+    assert np.all(res.state("Y") >= lo - 1e-6) and np.all(res.state("Y") <= hi + 1e-6)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(reason="open: from the kinematic guess Ipopt reports local infeasibility at N = 40 (651 it.) "
+                          "and stops at 2000 iterations at N = 120 (T = 134 s); from the TOPP guess at N = 80 it "
+                          "reports infeasibility too", strict=False)
+def test_eight_laptime_beats_the_velocity_field_baseline():
+    res = run_maneuver("eight-laptime")
+    assert res.status in (Status.SOLVED, Status.ACCEPTABLE), res.message
+    hist = res.stats["mesh_history"][-1]
+    assert hist["verify_position_m"] < 0.01 and hist["verify_roll_deg"] < 0.5  # the issue's criteria
+    # the velocity-field baseline on the same curve (simulated here, ~20 s; 40.06 s in
+    # bench/results/ch2_scenarios.json): an optimum slower than a feedback controller would be a bug (issue)
+    from singletrack.analysis.maneuver_report import baseline_lap
+
+    base = baseline_lap("eight-laptime")
+    assert base["termination"] == "completed" and base["lap_time_s"] is not None
+    assert res.final_time <= base["lap_time_s"]
 
 
 @pytest.mark.slow
@@ -99,6 +183,8 @@ def test_narrow_corridor_is_infeasible():
     res = run_maneuver("agile-eight-laptime", N=40, corridor=0.05, steer_max_deg=2.0, homotopy=False)
     # the tightest turn (R = 3.1 m) needs tan(phi_g) ~ l/R = 0.44 (24 deg): a 2-deg steer limit cannot make it
     assert res.status is Status.INFEASIBLE, res.message
+    # a readable message that names the limits, not only the solver's code
+    assert "corridor of +-0.05 m" in res.message and "2 deg" in res.message
 
 
 def test_report_files_and_keys(tmp_path):
