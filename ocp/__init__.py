@@ -8,12 +8,15 @@ TranscriptionOptions
     Radau collocation, Hermite-Simpson, multiple shooting (`singletrack.ocp.transcription`).
 TOPPProblem, solve_topp
     Time-optimal path parameterization (`singletrack.ocp.topp`).
+run_maneuver, ManeuverOptions, MANEUVERS
+    The minimum-time maneuver OCPs of the Ch.2 motorcycle (`singletrack.ocp.maneuvers`).
 """
 
+from singletrack.ocp.maneuvers import MANEUVERS, ManeuverOptions, run_maneuver
 from singletrack.ocp.ocp import OCP, InitialGuess, solver_available
 from singletrack.ocp.result import OCPResult, Status
 from singletrack.ocp.topp import TOPPProblem, solve_topp
 from singletrack.ocp.transcription import TranscriptionOptions
 
 __all__ = ["OCP", "InitialGuess", "solver_available", "OCPResult", "Status", "TranscriptionOptions",
-           "TOPPProblem", "solve_topp"]
+           "TOPPProblem", "solve_topp", "run_maneuver", "ManeuverOptions", "MANEUVERS"]
