@@ -6,46 +6,266 @@ wall_time_s, baseline_time_s, verify_max_position_error_m,
 verify_max_roll_error_deg, max_verify_deviation, verify_open_loop_position_error_m,
 max_constraint_violation, mesh_history, total_solve_time_s, baseline``.
 
-``baseline_time_s`` is the lap time of the velocity-field baseline (Sec. 2.6.2,
-the "augmented" variant of `singletrack.analysis.scenarios.run_scenario`,
-which completes laps where the printed one falls) on the same curve, run
-here when ``baseline=True``: (2.66) completes a lap; on (2.67) the baseline
-falls (``bench/results/ch2_scenarios.json``), so the value is null and
-``baseline.termination`` says why.
+``baseline_time_s`` is the lap time of a feedback controller on the same
+curve, run here when ``baseline=True``; ``baseline_controller`` names it.
+On (2.66) it is the velocity field of Sec. 2.6.2 (the "augmented" variant of
+`singletrack.analysis.scenarios.run_scenario`, which completes laps where the
+printed one falls).  On (2.67) the velocity field falls
+(``bench/results/ch2_scenarios.json``), so the baseline is the path-following
+NMPC (`singletrack.mpc.nmpc_path.NMPCPathFollowing`, `nmpc_lap`): the
+feedback controller that completes the lap.
+
+``--guess nmpc`` starts the OCP from that NMPC lap (`trajectory_guess`):
+the plant's states and applied controls at the control instants, the path
+parameter ``tau`` the projection of the rear contact on the curve (the
+OCP's ``e_t = 0``) and ``nu = dtau/dt``.
 """
 
 from __future__ import annotations
 
 import math
+import time
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from singletrack.analysis.io import save_dataset, save_json
 from singletrack.analysis.plots import plot_timeseries, plot_xy
+from singletrack.errors import ConfigError
 from singletrack.models.core import Model
 from singletrack.ocp.maneuvers import MANEUVERS, ManeuverOptions, maneuver_curve, run_maneuver
+from singletrack.ocp.ocp import InitialGuess
 from singletrack.ocp.result import OCPResult
 
-__all__ = ["result_summary", "write_report", "maneuver_cli", "add_maneuver_arguments", "baseline_lap"]
+__all__ = ["result_summary", "write_report", "maneuver_cli", "add_maneuver_arguments", "baseline_lap",
+           "FeedbackLap", "nmpc_lap", "trajectory_guess", "GUESSES"]
+
+#: initial guesses of ``singletrack maneuver --guess``: the two of `ManeuverOptions.guess` and the NMPC lap
+GUESSES = ("kinematic", "topp", "nmpc")
+
+#: maneuver -> scenario of `singletrack.analysis.scenarios` whose reference is the maneuver's curve
+_SCENARIO = {"agile-eight-laptime": "agile-eight", "eight-laptime": "eight-path"}
+#: control period (s) and plant step (s) of the NMPC closed loop (as bench/nmpc_path.py and analysis/compare.py)
+_NMPC_PERIOD, _NMPC_DT = 0.02, 0.005
 
 #: maneuver -> (scenario of `singletrack.analysis.scenarios`, run_scenario overrides) of the velocity-field baseline
 _BASELINE = {
     "agile-eight-laptime": ("agile-eight", {"v0": 0.0, "variant": "augmented"}),
     "eight-laptime": ("eight-path", {"v0": 0.0, "variant": "augmented", "t_final": 82.0}),
 }
+#: maneuvers on which the velocity field falls: their baseline is the path-following NMPC (`nmpc_lap`)
+_NMPC_BASELINE = ("agile-eight-laptime",)
 
 
-def baseline_lap(name: str) -> dict:
-    """Velocity-field baseline on the maneuver's curve: ``{"lap_time_s", "termination", ...}`` (None: no baseline)."""
+def baseline_lap(name: str, lap: "FeedbackLap | None" = None) -> dict:
+    """Feedback baseline on the maneuver's curve: ``{"controller", "lap_time_s", "termination", ...}``.
+
+    The velocity field (Sec. 2.6.2) where it completes the lap; on (2.67),
+    where it falls, the path-following NMPC (``lap``, or `nmpc_lap` run here,
+    ~30-60 s) with the velocity field's fall recorded in ``velocity_field``.
+    ``lap_time_s`` is None where there is no baseline.
+    """
     if name not in _BASELINE:
-        return {"lap_time_s": None, "termination": "no velocity-field baseline for this maneuver"}
+        return {"controller": None, "lap_time_s": None, "termination": "no feedback baseline for this maneuver"}
     from singletrack.analysis.scenarios import run_scenario
 
     scen, kw = _BASELINE[name]
     m = run_scenario(scen, "velocity-field", **kw).metrics
-    return {"scenario": scen, **kw, "lap_time_s": m.get("lap_time_s"), "termination": m.get("termination"),
-            "termination_detail": m.get("termination_detail"), "max_position_error_m": m.get("max_position_error_m")}
+    vf = {"controller": "velocity-field (Sec. 2.6.2, augmented variant)", "scenario": scen, **kw,
+          "lap_time_s": m.get("lap_time_s"), "termination": m.get("termination"),
+          "termination_detail": m.get("termination_detail"), "max_position_error_m": m.get("max_position_error_m")}
+    if name not in _NMPC_BASELINE:
+        return vf
+    lap = lap if lap is not None else nmpc_lap(name)
+    return {**lap.summary(), "scenario": scen, "velocity_field": vf}
+
+
+@dataclass(frozen=True)
+class FeedbackLap:
+    """A closed-loop lap of a feedback controller on a maneuver's curve (`nmpc_lap`).
+
+    Attributes
+    ----------
+    dataset : xarray.Dataset
+        `singletrack.mpc.simulate.simulate` output (plant states on ``time``,
+        ``info_tau`` etc. on ``control_time``).
+    lap_time_s : float or None
+        Time for the controller's path parameter to advance one period
+        (`singletrack.analysis.metrics`), s; None when it fell first.
+    termination : str
+        ``"laps done"``, ``"fall"`` or the simulator's termination.
+    controller : str
+        Which controller (and prediction model / plant) produced the lap.
+    noise : bool
+        The §2.6.3 measurement noise was on (seed ``seed``).
+    seed : int
+    wall_time_s : float
+    """
+
+    dataset: object
+    lap_time_s: float | None
+    termination: str
+    controller: str
+    noise: bool
+    seed: int
+    wall_time_s: float
+
+    def summary(self) -> dict:
+        """JSON-ready description (no dataset)."""
+        return {"controller": self.controller, "lap_time_s": self.lap_time_s, "termination": self.termination,
+                "noise": "Sec. 2.6.3 (seed %d)" % self.seed if self.noise else "none",
+                "wall_time_s": self.wall_time_s}
+
+
+def nmpc_lap(name: str = "agile-eight-laptime", *, noise: bool = True, seed: int = 0, laps: float = 1.0,
+             options=None) -> FeedbackLap:
+    """One closed-loop lap of the path-following NMPC on the maneuver's curve.
+
+    Set-up of ``bench/nmpc_path.py`` and `singletrack.analysis.compare`:
+    controller `NMPCPathFollowing` on ``motorcycle(tire="coupled_smooth")``
+    (default options), plant ``motorcycle(tire="coupled")`` (the coupled
+    tires (2.61)-(2.62)), start on the curve at ``tau = 0`` at the
+    reference's speed on its steady turn (`scenario_initial_state`,
+    ``v0 = None``), 50 Hz sample-and-hold, plant step 5 ms (RK4, 2
+    substeps), a fall at ``|phi_b| > 60 deg``.  The run stops once the
+    controller's path parameter is 0.25 (of the curve's time parameter)
+    past ``laps`` periods, so that the projection of the rear contact (which
+    lags the controller's parameter by its lag error) also completes the lap.
+
+    Parameters
+    ----------
+    name : str
+        ``"agile-eight-laptime"`` ((2.67), scenario ``agile-eight``) or
+        ``"eight-laptime"`` ((2.66), ``eight-path``).
+    noise : bool
+        The §2.6.3 measurement noise (`MeasurementNoise.dissertation`), as in
+        bench/nmpc_path.py (whose lap on (2.67) is 9.78 s with seed 0).
+    seed : int
+    laps : float
+        Laps to run (> 0).
+    options : NMPCOptions, optional
+        Of the controller (default ``NMPCOptions()``: note its
+        ``load_constraints=False``, so the default NMPC does not keep
+        ``F_fz, F_rz >= 0``, which the maneuver OCP does).
+
+    Returns
+    -------
+    FeedbackLap
+    """
+    from singletrack.analysis.metrics import scenario_metrics
+    from singletrack.analysis.scenarios import SCENARIOS, scenario_initial_state, scenario_reference
+    from singletrack.models import IntegratorOptions, motorcycle
+    from singletrack.mpc.nmpc_path import NMPCPathFollowing
+    from singletrack.mpc.simulate import MeasurementNoise, roll_limit, simulate
+
+    if name not in _SCENARIO:
+        raise ConfigError(f"nmpc_lap: maneuver {name!r} has no closed curve; accepted: {', '.join(_SCENARIO)}")
+    if not (laps > 0 and math.isfinite(laps)):
+        raise ConfigError(f"nmpc_lap: laps = {laps!r}; accepted: finite > 0")
+    scen = _SCENARIO[name]
+    spec = replace(SCENARIOS[scen], v0=None)
+    ref = scenario_reference(scen)
+    plant = motorcycle(tire="coupled")
+    ctrl = NMPCPathFollowing(motorcycle(tire="coupled_smooth"), ref, options)
+    x0 = scenario_initial_state(plant, ref, spec)
+    fall = roll_limit(plant, 60.0)
+    target = laps * ref.period + 0.25
+
+    def stop(t, x):
+        r = fall(t, x)
+        if r is None and getattr(ctrl, "s", -np.inf) >= target:
+            return f"done: {laps:g} laps"
+        return r
+
+    t0 = time.perf_counter()
+    ds = simulate(plant, ctrl, x0, laps * ref.period * 1.6 + 1.0, _NMPC_DT, control_period=_NMPC_PERIOD,
+                  noise=MeasurementNoise.dissertation(plant) if noise else None, seed=seed,
+                  integrator=IntegratorOptions("rk4", substeps=2), stop_when=stop)
+    wall = time.perf_counter() - t0
+    detail = str(ds.attrs.get("termination_detail", ""))
+    term = "fall" if detail.startswith("fall") else ("laps done" if detail.startswith("done")
+                                                     else str(ds.attrs["termination"]))
+    desc = "default options" if options is None else repr(options)
+    return FeedbackLap(ds, scenario_metrics(ds, ref.period)["lap_time_s"], term,
+                       f"NMPCPathFollowing (prediction motorcycle coupled_smooth, plant coupled, {desc})",
+                       bool(noise), int(seed), wall)
+
+
+def _projected_tau(ref, X: np.ndarray, Y: np.ndarray, s0: float) -> np.ndarray:
+    """Path parameter of the foot point of each (X, Y) on ``ref``, tracked sequentially from ``s0``."""
+    from singletrack.mpc.nmpc_path import project_on_path
+
+    out, s = np.empty(X.size), float(s0)
+    for k, (x, y) in enumerate(zip(X, Y)):
+        s = project_on_path(ref, float(x), float(y), s - 0.2, s + 0.5, samples=60)
+        out[k] = s
+    return out
+
+
+def trajectory_guess(ds, model: Model, ref, lap_start: float = 0.0) -> InitialGuess:
+    """`InitialGuess` of a lap OCP (`augmented_model`) from a simulated trajectory.
+
+    Samples at the control instants ``ds.control_time`` (50 Hz for
+    `nmpc_lap`): each base state of ``model`` (by name) from the plant
+    states ``ds[name].sel(time=t)``, each base control from the control as
+    applied on ``[t, t + period)`` (sample and hold).  The augmented state
+    ``tau`` is the path parameter of the rear contact's foot point on the
+    curve ``ref`` (the OCP's ``e_t = 0``; not the controller's own path
+    state, which leads or lags it by the lag error), shifted so that the lap
+    runs ``tau = 0 .. ref.period`` (the OCP's ``tau(0) = 0``,
+    ``tau(T) = period``); ``nu = dtau/dt`` (central differences).  The lap is
+    cut where ``tau`` passes ``lap_start`` and ``lap_start + period``; the
+    states at the two cuts are interpolated linearly, the controls held.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        With coordinates ``time`` and ``control_time`` (s) and variables
+        named as ``model``'s base states and controls.
+    model : Model
+        The augmented model: states ``base + ["tau"]``, controls ``base + ["nu"]``.
+    ref : path with ``evaluate(s, order)`` and ``period``
+        The curve ((2.66) or (2.67) trajectory of `singletrack.ocp.paths`).
+    lap_start : float
+        Path parameter at which the lap starts (its time units).
+
+    Returns
+    -------
+    InitialGuess
+        ``t`` (M,) from 0, ``x`` (M, n_x), ``u`` (M, n_u), ``final_time`` the lap's duration, s.
+
+    Raises
+    ------
+    ConfigError
+        If the trajectory does not cover the lap or lacks a variable of ``model``.
+    """
+    xs, us = list(model.state_names), list(model.control_names)
+    if xs[-1] != "tau" or us[-1] != "nu":
+        raise ConfigError(f"trajectory_guess: model {model.name!r} is not an augmented lap model (tau, nu)")
+    missing = [n for n in xs[:-1] + us[:-1] if n not in ds]
+    if missing:
+        raise ConfigError(f"trajectory_guess: the trajectory has no variables {missing}")
+    tc = np.asarray(ds["control_time"].values, float)
+    Xs = np.column_stack([ds[n].sel(time=tc).values for n in xs[:-1]])
+    Us = np.column_stack([ds[n].sel(time=tc).values for n in us[:-1]])
+    period = float(ref.period)
+    ix = xs.index
+    tau = _projected_tau(ref, Xs[:, ix("X")], Xs[:, ix("Y")], lap_start)
+    a, b = float(lap_start), float(lap_start) + period
+    if not (tau[0] <= a + 1e-9 and tau[-1] >= b):
+        raise ConfigError(f"trajectory_guess: the trajectory covers tau in [{tau[0]:.4g}, {tau[-1]:.4g}]; "
+                          f"the lap needs [{a:.4g}, {b:.4g}]")
+    # tau is monotone along a lap of a path follower (sequential projection); cut times by interpolation
+    t_a = float(np.interp(a, tau, tc)) if tau[0] < a else float(tc[0])
+    t_b = float(np.interp(b, tau, tc))
+    inner = (tc > t_a + 1e-6) & (tc < t_b - 1e-6)  # no near-duplicate times (1 us) next to the cuts
+    t = np.concatenate([[t_a], tc[inner], [t_b]])
+    x = np.column_stack([np.interp(t, tc, Xs[:, i]) for i in range(Xs.shape[1])] + [np.interp(t, tc, tau) - a])
+    x[0, -1], x[-1, -1] = 0.0, period
+    hold = np.clip(np.searchsorted(tc, t, side="right") - 1, 0, tc.size - 1)
+    u = np.column_stack([Us[hold], np.gradient(x[:, -1], t)])
+    return InitialGuess(t - t_a, x, u, t_b - t_a)
 
 
 def result_summary(name: str, res: OCPResult, model: Model, baseline: dict | None = None) -> dict:
@@ -61,7 +281,8 @@ def result_summary(name: str, res: OCPResult, model: Model, baseline: dict | Non
         "final_time_s": res.final_time, "lap_time_s": res.final_time if "laptime" in name else None,
         "cost": res.cost, "iterations": res.iterations, "solve_time_s": res.wall_time_s,
         "wall_time_s": res.wall_time_s,
-        "baseline_time_s": (baseline or {}).get("lap_time_s"), "baseline": baseline,
+        "baseline_time_s": (baseline or {}).get("lap_time_s"),
+        "baseline_controller": (baseline or {}).get("controller"), "baseline": baseline,
         "mesh_history": res.stats.get("mesh_history"), "total_solve_time_s": res.stats.get("total_solve_time_s"),
         "verify_max_position_error_m": pos, "verify_max_roll_error_deg": roll,
         "max_verify_deviation": v.max_state_deviation, "verify_open_loop_position_error_m": pos_ol,
@@ -71,19 +292,22 @@ def result_summary(name: str, res: OCPResult, model: Model, baseline: dict | Non
 
 
 def write_report(name: str, res: OCPResult, model: Model, out, options: ManeuverOptions | None = None,
-                 baseline: bool = False) -> dict:
+                 baseline: bool = False, lap: FeedbackLap | None = None, guess: str | None = None) -> dict:
     """Write ``solution.nc``, ``path.png``, ``states.png``, ``tires.png`` and ``result.json`` into ``out``.
 
-    With ``baseline`` the velocity-field baseline is simulated on the same curve (`baseline_lap`, ~20 s).
+    With ``baseline`` the feedback baseline is simulated on the same curve
+    (`baseline_lap`, ~20-60 s; ``lap``: an NMPC lap already run, reused).
+    ``guess`` names the initial guess in ``result.json``.
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     ds = res.to_dataset(model)
     save_dataset(ds, out / "solution.nc")
-    base = baseline_lap(name) if baseline else None
+    base = baseline_lap(name, lap) if baseline else None
     summary = result_summary(name, res, model, base)
+    summary["guess"] = guess
     bt = summary["baseline_time_s"]
-    btxt = f"baseline {bt:.2f} s" if bt is not None else ("baseline: " + str((base or {}).get("termination_detail")
+    btxt = f"baseline {bt:.2f} s ({str(summary['baseline_controller']).split(' ')[0]})" if bt is not None else ("baseline: " + str((base or {}).get("termination_detail")
                                                                            or "not run"))
     if options is not None:
         summary["options"] = {k: getattr(options, k) for k in options.__dataclass_fields__}
@@ -149,23 +373,45 @@ def add_maneuver_arguments(parser) -> None:
     parser.add_argument("--corridor", type=float, default=ManeuverOptions.corridor, help="half width w, m")
     parser.add_argument("--max-iter", type=int, default=ManeuverOptions.max_iter)
     parser.add_argument("--no-refine", action="store_true", help="no automatic mesh refinement")
-    parser.add_argument("--baseline", action="store_true", help="also simulate the velocity-field baseline (~20 s)")
+    parser.add_argument("--baseline", action="store_true",
+                        help="also simulate the feedback baseline (velocity field; NMPC on agile-eight, ~30-60 s)")
+    parser.add_argument("--guess", default=ManeuverOptions.guess, choices=GUESSES,
+                        help="initial guess: constant speed, point-mass TOPP profile, or a closed-loop lap of the "
+                             "path-following NMPC (laptime maneuvers; ~30-60 s of simulation)")
+    parser.add_argument("--guess-noise", default="dissertation", choices=("dissertation", "none"),
+                        help="measurement noise of the NMPC lap of --guess nmpc (Sec. 2.6.3, seed 0, or none)")
 
 
 def maneuver_cli(args) -> int:
     """Run ``singletrack maneuver`` from parsed arguments; 0 when the OCP solved, 1 otherwise."""
     from singletrack.ocp.maneuvers import build_maneuver
 
+    guess = getattr(args, "guess", ManeuverOptions.guess)
     opts = dict(N=args.N, solver=args.solver, transcription=args.transcription, degree=args.degree,
                 corridor=args.corridor, max_iter=args.max_iter, refine=not getattr(args, "no_refine", False))
-    res = run_maneuver(args.name, **opts)
+    if guess in ("kinematic", "topp"):
+        opts["guess"] = guess
+    lap, init = None, None
+    if guess == "nmpc":
+        from singletrack.analysis.scenarios import scenario_reference
+
+        if args.name not in _SCENARIO:
+            raise ConfigError(f"--guess nmpc: {args.name!r} has no closed curve; accepted: {', '.join(_SCENARIO)}")
+        lap = nmpc_lap(args.name, noise=getattr(args, "guess_noise", "dissertation") != "none")
+        print(f"NMPC lap: {lap.termination}, lap time {lap.lap_time_s} s ({lap.wall_time_s:.1f} s wall)")
+        md = build_maneuver(args.name, ManeuverOptions(**opts))[1]
+        init = trajectory_guess(lap.dataset, md, scenario_reference(_SCENARIO[args.name]))
+    res = run_maneuver(args.name, initial_guess=init, **opts)
     model = build_maneuver(args.name, ManeuverOptions(**opts))[1]
     if args.out:
         summary = write_report(args.name, res, model, args.out, ManeuverOptions(**opts),
-                               baseline=getattr(args, "baseline", False))
+                               baseline=getattr(args, "baseline", False) or lap is not None, lap=lap, guess=guess)
     else:
-        summary = result_summary(args.name, res, model)
+        summary = result_summary(args.name, res, model,
+                                 {**lap.summary(), "scenario": _SCENARIO[args.name]} if lap is not None else None)
     print(f"{args.name}: {summary['status']} ({summary['message']}), T = {summary['final_time_s']:.4f} s, "
           f"{summary['iterations']} iterations, {summary['solve_time_s']:.2f} s solve, "
-          f"verify position error {summary['verify_max_position_error_m']:.2e} m")
+          f"verify position error {summary['verify_max_position_error_m']:.2e} m, "
+          f"roll {summary['verify_max_roll_error_deg']:.2e} deg; baseline {summary['baseline_time_s']} s "
+          f"({summary['baseline_controller']})")
     return 0 if res.success else 1

@@ -551,7 +551,7 @@ def verification_errors(res: OCPResult, model: Model) -> tuple[float, float]:
     return max(d["X"], d["Y"]), math.degrees(d["phi_b"])
 
 
-def run_maneuver(name: str, **options) -> OCPResult:
+def run_maneuver(name: str, *, initial_guess: InitialGuess | OCPResult | None = None, **options) -> OCPResult:
     """Solve maneuver ``name`` (see `MANEUVERS`), refining the mesh until the solution verifies.
 
     The report (``solution.nc``, figures, ``result.json``) is written by
@@ -570,6 +570,11 @@ def run_maneuver(name: str, **options) -> OCPResult:
     Parameters
     ----------
     name : str
+    initial_guess : InitialGuess or OCPResult, optional
+        Start of the first (coarsest) solve of the augmented model (states
+        ``base states + tau``, controls ``base controls + nu``), in place of
+        the default guess of ``options.guess``; e.g. a feedback controller's
+        lap (`singletrack.analysis.maneuver_report.trajectory_guess`).
     **options
         Fields of `ManeuverOptions`; unknown names raise `ConfigError`.
 
@@ -584,6 +589,8 @@ def run_maneuver(name: str, **options) -> OCPResult:
         raise ConfigError(f"run_maneuver: unknown options {bad}; accepted: {sorted(known)}")
     opts = replace(ManeuverOptions(), **options)
     ocp, md, guess = build_maneuver(name, opts)
+    if initial_guess is not None:
+        guess = initial_guess
     solver_opts = {"max_iter": opts.max_iter}
     if opts.homotopy:
         track, _, _ = build_maneuver(name, opts, tracking_time=float(guess.final_time))

@@ -204,3 +204,96 @@ def test_report_files_and_keys(tmp_path):
         assert key in summary
     assert summary["status"] == "max_iterations" and summary["mesh_intervals"] == 6
     assert (tmp_path / "solution.nc").exists() and (tmp_path / "path.png").exists()
+
+
+def _synthetic_lap(md, ref, dt=0.02):
+    """A trajectory exactly on the curve with a known, non-uniform tau(t), and smooth other states."""
+    import xarray as xr
+
+    period = float(ref.period)
+    t = np.arange(0.0, 9.0 + dt / 2, dt)
+    tau = -0.1 + 0.95 * t + 0.05 * np.sin(t)  # tau' = 0.95 + 0.05 cos t > 0; crosses 0 and 8 inside
+    dtau = 0.95 + 0.05 * np.cos(t)
+    pos = np.asarray(ref.evaluate(tau, 0), float)[0]
+    data = {}
+    for i, n in enumerate(md.state_names[:-1]):
+        data[n] = ("time", 0.1 * (i + 1) * np.sin(0.7 * t + i))
+    data["X"], data["Y"] = ("time", pos[:, 0]), ("time", pos[:, 1])
+    for i, n in enumerate(md.control_names[:-1]):
+        data[n] = ("time", 0.01 * (i + 1) * np.cos(1.3 * t + i))
+    ds = xr.Dataset(data, coords={"time": t, "control_time": t[:-1]})
+    assert tau[0] < 0 < period < tau[-2]
+    return ds, t, tau, dtau
+
+
+def test_trajectory_guess_maps_the_simulated_states_onto_the_ocp(agile):
+    from singletrack.analysis.maneuver_report import trajectory_guess
+    from singletrack.analysis.scenarios import scenario_reference
+
+    ocp, md, _ = agile
+    ref = scenario_reference("agile-eight")
+    ds, t, tau, dtau = _synthetic_lap(md, ref)
+    g = trajectory_guess(ds, md, ref)
+    ix = md.x.index
+    # the lap's cut times: where the known tau(t) passes 0 and the period (root finding on the closed form)
+    from scipy.optimize import brentq
+
+    f = lambda s, c: -0.1 + 0.95 * s + 0.05 * np.sin(s) - c  # noqa: E731
+    t_a, t_b = brentq(f, 0.0, 1.0, args=(0.0,), xtol=1e-14), brentq(f, 7.0, 9.0, args=(8.0,), xtol=1e-14)
+    # the cuts interpolate tau linearly between 20 ms samples: error <= dt^2 max|tau''| / 8 / min tau' ~ 3e-6 s
+    assert g.final_time == pytest.approx(t_b - t_a, abs=1e-5)
+    assert g.x[0, ix("tau")] == 0.0 and g.x[-1, ix("tau")] == pytest.approx(float(ref.period), abs=1e-15)
+    # inner samples: the projection recovers the known tau (Newton to ~1e-10 on an exact curve point)
+    inner = slice(1, -1)
+    ts = g.t[inner] + (t[0] + g.t[1] - g.t[1])  # guess times are from the first cut
+    t_abs = g.t[inner] + t_a
+    np.testing.assert_allclose(np.interp(t_abs, t, tau), g.x[inner, ix("tau")], atol=1e-5)  # cut-time error x tau'
+    k = np.searchsorted(t, t_abs - 1e-9)  # the inner samples are simulation samples
+    np.testing.assert_allclose(g.x[inner, ix("tau")], tau[k], atol=1e-8)
+    for n in md.state_names[:-1]:
+        np.testing.assert_allclose(g.x[inner, ix(n)], ds[n].values[k], rtol=0, atol=1e-12)  # copied, not computed
+    for n in md.control_names[:-1]:
+        np.testing.assert_allclose(g.u[inner, md.u.index(n)], ds[n].values[k], rtol=0, atol=1e-12)
+    # nu = dtau/dt by central differences: error dt^2 max|tau'''| / 6 ~ 4e-6, ends one-sided dt max|tau''| / 2 ~ 5e-4
+    np.testing.assert_allclose(g.u[2:-2, md.u.index("nu")], dtau[k][1:-1], atol=1e-5)
+    # at the OCP's mesh nodes the guess is the simulated trajectory interpolated at those times
+    frac = np.linspace(0.0, 1.0, 41)
+    xs, _ = g.at(frac)
+    for n in ("X", "Y", "phi_b", "v_rx"):
+        # linear interpolation of the same samples; the first and last intervals end at the interpolated cuts
+        np.testing.assert_allclose(xs[1:-1, ix(n)], np.interp(t_a + frac[1:-1] * g.final_time, t, ds[n].values),
+                                   atol=1e-4)
+    # every guess point lies on the curve at its tau: the OCP's e_t = 0 (and e_n = 0) hold
+    f_geo = ocp._path[0].fun
+    for j in range(1, g.t.size - 1, 23):
+        np.testing.assert_allclose(np.array(f_geo(g.x[j], g.u[j], md.p_default)).ravel(), 0.0, atol=1e-7)
+    del ts
+
+
+def test_trajectory_guess_rejects_a_partial_lap(agile):
+    from singletrack.analysis.maneuver_report import trajectory_guess
+    from singletrack.analysis.scenarios import scenario_reference
+
+    _, md, _ = agile
+    ref = scenario_reference("agile-eight")
+    ds, t, _, _ = _synthetic_lap(md, ref)
+    with pytest.raises(ConfigError, match="covers tau"):
+        trajectory_guess(ds.isel(time=slice(0, 200), control_time=slice(0, 199)), md, ref)
+
+
+@pytest.mark.slow
+def test_agile_eight_from_the_nmpc_lap_is_not_slower_than_the_nmpc():
+    from singletrack.analysis.maneuver_report import nmpc_lap, trajectory_guess
+    from singletrack.analysis.scenarios import scenario_reference
+    from singletrack.ocp.maneuvers import verification_errors
+
+    lap = nmpc_lap("agile-eight-laptime")
+    assert lap.termination == "laps done" and lap.lap_time_s is not None
+    md = build_maneuver("agile-eight-laptime", ManeuverOptions())[1]
+    guess = trajectory_guess(lap.dataset, md, scenario_reference("agile-eight"))
+    res = run_maneuver("agile-eight-laptime", initial_guess=guess)
+    assert res.success, res.message
+    pos, roll = verification_errors(res, md)
+    assert pos < 0.01 and roll < 0.5  # the issue's verification criteria (1 cm, 0.5 deg)
+    # the issue: an optimum slower than a feedback controller on the same curve means a bug
+    assert res.final_time <= lap.lap_time_s
