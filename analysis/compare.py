@@ -261,6 +261,9 @@ class CompareOptions:
         On the path scenarios (``eight-path``, ``agile-eight``) the ``nmpc`` is
         `NMPCPathFollowing` (contouring/lag cost, progress as a state); False:
         `NMPCTracking` of the path with tau = t there too.
+    max_run_wall_s : float or None
+        Wall-clock budget of one run, s: a run still going after it is stopped and
+        counted as a failure (``success_reason`` "wall-time budget ..."); None: no budget.
     """
 
     t_final: float | None = None
@@ -274,6 +277,7 @@ class CompareOptions:
     error_limit_m: float = 5.0
     save_datasets: bool = True
     nmpc_path_following: bool = True
+    max_run_wall_s: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("t_final", "robustness_t_final"):
@@ -284,6 +288,8 @@ class CompareOptions:
             raise ConfigError(f"CompareOptions.vf_variant = {self.vf_variant!r}; accepted: 'augmented', 'text'")
         if not isinstance(self.nmpc, NMPCOptions):
             raise ConfigError(f"CompareOptions.nmpc of type {type(self.nmpc).__name__}; accepted: NMPCOptions")
+        if self.max_run_wall_s is not None and not (math.isfinite(self.max_run_wall_s) and self.max_run_wall_s > 0):
+            raise ConfigError(f"CompareOptions.max_run_wall_s = {self.max_run_wall_s!r} s; accepted: None or > 0")
         for name in ("fall_roll_deg", "error_limit_m"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
@@ -309,6 +315,29 @@ def input_rate_rms(ds: xr.Dataset) -> float:
     return float(np.sqrt(np.mean(acc)))
 
 
+WALL_BUDGET_REASON = "wall-time budget exceeded"
+
+
+def _stop_rule(plant: Model, options: CompareOptions) -> Callable[[float, np.ndarray], str | None]:
+    """The fall detector, plus the wall-clock budget of `CompareOptions.max_run_wall_s` when set."""
+    fall = roll_limit(plant, options.fall_roll_deg)
+    budget = options.max_run_wall_s
+    if budget is None:
+        return fall
+    deadline: list[float] = []  # set at the first call (the initial state, after the controller's reset)
+
+    def rule(t: float, x: np.ndarray) -> str | None:
+        reason = fall(t, x)
+        if reason:
+            return reason
+        if not deadline:
+            deadline.append(time.perf_counter() + budget)
+            return None
+        return f"{WALL_BUDGET_REASON} ({budget:g} s)" if time.perf_counter() > deadline[0] else None
+
+    return rule
+
+
 def run_success(metrics: Mapping, error_limit_m: float = 5.0, fall_roll_deg: float = 60.0) -> tuple[bool, str]:
     """The success rule of the robustness study: ``(success, reason)``.
 
@@ -321,8 +350,11 @@ def run_success(metrics: Mapping, error_limit_m: float = 5.0, fall_roll_deg: flo
     if term != Termination.COMPLETED.value:
         t_end = metrics.get("t_end_s")
         when = f" at {t_end:.2f} s" if isinstance(t_end, (int, float)) and math.isfinite(t_end) else ""
-        if term == Termination.STOP_WHEN.value:
+        detail = str(metrics.get("termination_detail", ""))
+        if term == Termination.STOP_WHEN.value and not detail.startswith(WALL_BUDGET_REASON):
             return False, f"fell{when}"
+        if term == Termination.STOP_WHEN.value:
+            return False, f"{WALL_BUDGET_REASON}{when}"
         detail = str(metrics.get("termination_detail", ""))[:80]
         return False, f"{term}{when}" + (f" ({detail})" if detail else "")
     roll = metrics.get("max_roll_deg")
@@ -495,7 +527,7 @@ def run_case(scenario: str, controller: str, case: RobustnessCase = NOMINAL, *, 
             t1 = time.perf_counter()
             ds = simulate(plant, ctrl, x0, T, o.dt, control_period=o.control_period, noise=noise, seed=seed, p=p,
                           actuator_limits=ACTUATOR_LIMITS, integrator=IntegratorOptions("rk4", substeps=o.substeps),
-                          stop_when=roll_limit(plant, o.fall_roll_deg), measurement_delay=case.measurement_delay)
+                          stop_when=_stop_rule(plant, o), measurement_delay=case.measurement_delay)
             ds.attrs["wall_time"] = time.perf_counter() - t1
     except Exception as exc:  # a controller bug or solver crash is a failed run; the comparison goes on
         m = {k: None for k in METRIC_KEYS}
@@ -507,7 +539,11 @@ def run_case(scenario: str, controller: str, case: RobustnessCase = NOMINAL, *, 
         m["success"], m["success_reason"] = False, f"exception: {type(exc).__name__}"
         return RunResult(scenario, controller, case, m, None)
     ds.attrs.update(scenario=scenario, compare_controller=controller, compare_case=case.name)
-    m = scenario_metrics(ds, getattr(reference, "period", None))
+    if ds.sizes["control_time"] == 0:  # stopped at t0 (x0 already past a limit): nothing to measure
+        m = {k: None for k in METRIC_KEYS}
+        m["wall_time_s"] = float(ds.attrs["wall_time"])
+    else:
+        m = scenario_metrics(ds, getattr(reference, "period", None))
     m.update(base)
     m.update(termination=str(ds.attrs["termination"]), termination_detail=str(ds.attrs.get("termination_detail", "")),
              t_end_s=float(ds["time"].values[-1]), build_time_s=build, input_rate_rms=input_rate_rms(ds),

@@ -315,6 +315,8 @@ def add_compare_arguments(parser) -> None:
     parser.add_argument("--robustness-t-final", type=float, default=None, metavar="S",
                         help="simulated time of the robustness runs, s (default: one reference period, "
                              "at most the nominal time)")
+    parser.add_argument("--max-run-wall", type=float, default=None, metavar="S",
+                        help="wall-clock budget per run, s; a run past it is stopped and counted as failed")
     parser.add_argument("--seed", type=int, default=0, help="noise seed of every run (default: %(default)s)")
     parser.add_argument("--out", type=Path, default=None, metavar="DIR",
                         help="output folder (default: results/compare, results/demo with --quick)")
@@ -332,7 +334,8 @@ def compare_cli(args) -> int:
     t0 = _time.perf_counter()
     options = quick_options() if args.quick else CompareOptions()
     options = replace(options, t_final=args.t_final if args.t_final is not None else options.t_final,
-                      robustness_t_final=args.robustness_t_final)
+                      robustness_t_final=args.robustness_t_final,
+                      max_run_wall_s=args.max_run_wall if args.max_run_wall is not None else options.max_run_wall_s)
     data = run_compare(args.scenario, out, quick=args.quick, seed=args.seed, controllers=tuple(args.controllers),
                        robustness=not args.no_robustness, options=options)
     per_scenario = data if "meta" not in data else {data["meta"]["scenario"]: data}

@@ -275,3 +275,12 @@ def test_nmpc_is_path_following_on_the_path_scenarios(monkeypatch):
     assert [b[0] for b in built] == ["NMPCTracking", "NMPCPathFollowing", "NMPCPathFollowing"]
     assert not compare.nmpc_is_path_following("eight-path", CompareOptions(nmpc_path_following=False))
     assert compare.quick_options().nmpc.horizon == compare.QUICK_NMPC_HORIZON  # the quick demo's shorter horizon
+
+
+def test_wall_time_budget_stops_a_run_and_fails_it():
+    # A budget far below one plant step's wall time: the run stops at its first step.
+    r = run_case("eight-path", "eic", NOMINAL, t_final=T_SHORT, options=CompareOptions(max_run_wall_s=1e-9))
+    assert r.metrics["termination"] == "stop_when" and r.metrics["t_end_s"] < T_SHORT
+    assert r.metrics["success"] is False and r.metrics["success_reason"].startswith("wall-time budget exceeded")
+    with pytest.raises(ConfigError, match="max_run_wall_s"):
+        CompareOptions(max_run_wall_s=0.0)
