@@ -15,6 +15,8 @@ NMPCTracking
 NMPCPathFollowing, PathFollowingOptions
     Nonlinear MPC path following: contouring and lag errors, progress reward, the path parameter
     as a state (`singletrack.mpc.nmpc_path`).
+FilteredController, ModelStateFilter
+    A state filter (EKF over the prediction model) in front of any controller (`singletrack.mpc.filtered`).
 DiscreteEKF, run_rider_filter, strapdown
     The extended Kalman filter over a `Model` and the Ch.5 rider filter (`singletrack.mpc.estimation`).
 """
@@ -30,6 +32,7 @@ from singletrack.mpc.estimation import (
     strapdown,
 )
 from singletrack.mpc.eic import EICGains, EICLimits, EICTracking
+from singletrack.mpc.filtered import FilteredController, ModelStateFilter, StateFilterOptions
 from singletrack.mpc.nmpc import NMPCOptions, NMPCTracking
 from singletrack.mpc.nmpc_path import NMPCPathFollowing, PathFollowingOptions
 from singletrack.mpc.simulate import Disturbance, MeasurementNoise, SimulationWarning, Termination, simulate
@@ -43,5 +46,6 @@ __all__ = [
     "VelocityFieldPathFollowing", "VelocityFieldOptions",
     "SteerStepController", "SteerStepOptions",
     "NMPCTracking", "NMPCOptions", "NMPCPathFollowing", "PathFollowingOptions",
+    "FilteredController", "ModelStateFilter", "StateFilterOptions",
     "DiscreteEKF", "EKFOptions", "FilterResult", "RiderFilterOptions", "run_rider_filter", "strapdown", "nees",
 ]
