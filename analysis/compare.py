@@ -88,7 +88,8 @@ from singletrack.errors import ConfigError
 from singletrack.models import IntegratorOptions, motorcycle
 from singletrack.models.core import Model
 from singletrack.mpc.eic import EICTracking
-from singletrack.mpc.nmpc import NMPCOptions, NMPCTracking
+from singletrack.mpc.filtered import FilteredController, ModelStateFilter, StateFilterOptions
+from singletrack.mpc.nmpc import NMPCOptions, NMPCTracking, NMPCWeights
 from singletrack.mpc.nmpc_path import NMPCPathFollowing
 from singletrack.mpc.simulate import MeasurementNoise, Termination, roll_limit, simulate
 from singletrack.mpc.velocity_field import VelocityFieldOptions, VelocityFieldPathFollowing
@@ -227,9 +228,18 @@ QUICK_ROBUSTNESS_CASES = tuple(c for c in ROBUSTNESS_CASES
 
 
 # --------------------------------------------------------------------------- options
+#: Input-rate weights of the compared NMPC (steering rate, front and rear slip ratio): the slip-ratio
+#: rates 10x the NMPC's default.  With the default, the NMPC answered each noisy sample with slip-ratio
+#: jumps (0 -> 0.057 front, -0.025 -> -0.086 rear in 20 ms) that lifted a wheel under 3x noise; with
+#: these, every eight-tracking robustness case passes on seeds 0-2 and the nominal rms error is
+#: unchanged (0.0526 -> 0.0508 m, 10 s runs; measured with `run_case`, issue 5 closing note).
+NMPC_INPUT_RATE_WEIGHTS = (10.0, 1000.0, 1000.0)
+
+
 def _default_nmpc() -> NMPCOptions:
-    # The NMPC's own defaults (real-time iteration, N = 40, 4 RK4 substeps: `singletrack.mpc.nmpc`).
-    return NMPCOptions()
+    # The NMPC's defaults (real-time iteration, N = 40, 4 RK4 substeps: `singletrack.mpc.nmpc`) with
+    # NMPC_INPUT_RATE_WEIGHTS.
+    return NMPCOptions(weights=NMPCWeights(input_rates=NMPC_INPUT_RATE_WEIGHTS))
 
 
 @dataclass(frozen=True)
@@ -264,6 +274,11 @@ class CompareOptions:
     max_run_wall_s : float or None
         Wall-clock budget of one run, s: a run still going after it is stopped and
         counted as a failure (``success_reason`` "wall-time budget ..."); None: no budget.
+    nmpc_filter : bool
+        Feed the NMPC the state of an EKF over its own prediction model
+        (`singletrack.mpc.filtered.ModelStateFilter`, R from the §2.6.3 design noise) instead of
+        the raw measurement.  EIC and the velocity field get the raw measurement (they are the
+        dissertation's controllers as printed); the report says so.
     """
 
     t_final: float | None = None
@@ -278,6 +293,7 @@ class CompareOptions:
     save_datasets: bool = True
     nmpc_path_following: bool = True
     max_run_wall_s: float | None = None
+    nmpc_filter: bool = True
 
     def __post_init__(self) -> None:
         for name in ("t_final", "robustness_t_final"):
@@ -346,6 +362,10 @@ def run_success(metrics: Mapping, error_limit_m: float = 5.0, fall_roll_deg: flo
     maximum position error is below ``error_limit_m``.  ``reason`` is ``"ok"``
     or says what failed first (fall time, error size, termination).
     """
+    lift = metrics.get("wheel_lift_time_s")
+    if isinstance(lift, (int, float)) and math.isfinite(lift):
+        # the model has no wheel lift: once a normal load is negative the plant is nonphysical
+        return False, f"wheel lift at {lift:.2f} s"
     term = str(metrics.get("termination", ""))
     if term != Termination.COMPLETED.value:
         t_end = metrics.get("t_end_s")
@@ -446,8 +466,14 @@ def _make_controller(kind: str, scenario: str, plant: Model, reference, options:
     if kind == "nmpc":
         prediction = motorcycle(tire=_prediction_tire(spec.tire))
         if nmpc_is_path_following(scenario, options):
-            return NMPCPathFollowing(prediction, reference, options.nmpc)
-        return NMPCTracking(prediction, reference, options.nmpc)
+            ctrl = NMPCPathFollowing(prediction, reference, options.nmpc)
+        else:
+            ctrl = NMPCTracking(prediction, reference, options.nmpc)
+        if options.nmpc_filter:
+            ctrl = FilteredController(ctrl, ModelStateFilter(
+                prediction, MeasurementNoise.dissertation(prediction).as_dict(),
+                StateFilterOptions(period=options.control_period)))  # nominal parameters, like the NMPC
+        return ctrl
     if kind == "eic":
         return EICTracking(plant, reference)
     if kind == "velocity-field":
@@ -456,6 +482,23 @@ def _make_controller(kind: str, scenario: str, plant: Model, reference, options:
         return VelocityFieldPathFollowing(plant, reference,
                                           VelocityFieldOptions(beta_1=spec.beta_1, beta_2=spec.beta_2, **extra))
     raise ConfigError(f"controller {kind!r}; accepted: {', '.join(CONTROLLERS)}")
+
+
+def _normal_load_stats(ds: xr.Dataset) -> dict:
+    """``min_normal_load_N`` and ``wheel_lift_time_s`` (first time a normal load < 0; None if never).
+
+    The Ch.2 model keeps both wheels on the ground: loads follow (2.31) and may turn negative, and
+    the tire forces (proportional to the load) then reverse.  A run is only physical up to the
+    first negative load (docs/errata.md, "Numerics and tools").
+    """
+    if "F_fz" not in ds or "F_rz" not in ds or ds["F_fz"].size == 0:
+        return {"min_normal_load_N": None, "wheel_lift_time_s": None}
+    loads = np.minimum(ds["F_fz"].values, ds["F_rz"].values)
+    finite = np.isfinite(loads)
+    lifted = np.flatnonzero(finite & (loads < 0.0))
+    t = ds["F_fz"][ds["F_fz"].dims[0]].values
+    return {"min_normal_load_N": float(loads[finite].min()) if finite.any() else None,
+            "wheel_lift_time_s": float(t[lifted[0]]) if lifted.size else None}
 
 
 def _solver_stats(ds: xr.Dataset, kind: str) -> dict:
@@ -549,6 +592,7 @@ def run_case(scenario: str, controller: str, case: RobustnessCase = NOMINAL, *, 
              t_end_s=float(ds["time"].values[-1]), build_time_s=build, input_rate_rms=input_rate_rms(ds),
              clip_count=int(sum(int(ds[f"clipped_{n}"].values.sum()) for n in ACTUATOR_LIMITS)))
     m.update(_solver_stats(ds, controller))
+    m.update(_normal_load_stats(ds))
     m["success"], m["success_reason"] = run_success(m, o.error_limit_m, o.fall_roll_deg)
     return RunResult(scenario, controller, case, m, ds)
 

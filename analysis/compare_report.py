@@ -201,7 +201,7 @@ Notes
 - Same plant (exact {tire} tires), same §2.6.3 noise (seed {seed}), same start (on the reference at
   its speed), same plant-side actuator limits (omega_sigma in [-1, 1] 1/s, lambda_fs in [0, 0.1] (front brakes
   only), lambda_rs in [-0.1, 0.1]), dt = {dt:g} s, {hz:g} Hz sample-and-hold, fall at |phi_b| > {fall:g} deg.
-- NMPC: `{nmpc_cls}` ({nmpc}) on the `{ptire}` prediction model, {nmpc_task}.
+- NMPC: `{nmpc_cls}` ({nmpc}) on the `{ptire}` prediction model, {nmpc_task}; {nmpc_input}.
   EIC tracks the timed reference X_d(t). The velocity field ({vf} variant) follows the same curve with tau in
   place of t. The position error of a path follower is a *path-following* error (to the point X_d(tau) it paces
   on), that of a tracker a *tracking* error (to X_d(t)); a path follower's lap time is the time its path
@@ -211,7 +211,8 @@ Notes
   same normalized inputs' change per control period, per second.
 - Step time: wall time of each `controller.step` (all controllers); NMPC solve time: the solver call alone.
 - Robustness: the plant deviates from the prediction models (which keep nominal parameters); success = completed
-  without a fall (|phi_b| < {fall:g} deg) and max position error < {err:g} m. Robustness runs last {t_rob:g} s.
+  without a fall (|phi_b| < {fall:g} deg), no wheel lift (a negative normal load: the model has none, so the run
+  is nonphysical from then on) and max position error < {err:g} m. Robustness runs last {t_rob:g} s.
 """
 
 
@@ -257,6 +258,10 @@ def write_scenario_report(comp, out) -> Path:
                           nmpc=f"{n.mode}, N = {n.horizon}, dt = {n.dt:g} s, "
                                f"{n.qpsol if n.mode == 'rti' else n.solver}",
                           vf=o.vf_variant, t_rob=t_rob, nmpc_cls=meta["nmpc_controller"],
+                          nmpc_input=("it is fed the state of an EKF over its prediction model "
+                                      "(`ModelStateFilter`), while EIC and the velocity field get the raw "
+                                      "measurement" if o.nmpc_filter else "it gets the raw measurement, "
+                                      "like EIC and the velocity field"),
                           nmpc_task=("following the path with its own progress (contouring/lag cost)"
                                      if meta["nmpc_controller"] == "NMPCPathFollowing"
                                      else "tracking the reference in time")), "",

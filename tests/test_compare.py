@@ -34,6 +34,7 @@ from singletrack.analysis.compare import (
     run_compare,
     run_success,
 )
+from singletrack.mpc.filtered import FilteredController
 from singletrack.analysis.compare_report import _ROWS, comparison_table, robustness_table
 from singletrack.analysis.metrics import METRIC_KEYS
 from singletrack.errors import ConfigError
@@ -154,6 +155,9 @@ def test_input_rate_rms_of_ramps():
      "fell at 1.25 s"),
     ({"termination": "nan_state", "t_end_s": 2.0, "termination_detail": "X"}, False, "nan_state at 2.00 s (X)"),
     ({"termination": "exception", "t_end_s": 0.0}, False, "exception at 0.00 s"),
+    ({"termination": "completed", "max_roll_deg": 20.0, "max_position_error_m": 1.0, "wheel_lift_time_s": 3.33},
+     False, "wheel lift at 3.33 s"),
+    ({"termination": "stop_when", "t_end_s": 3.55, "wheel_lift_time_s": 3.33}, False, "wheel lift at 3.33 s"),
 ])
 def test_success_rule(metrics, ok, reason):
     assert run_success(metrics, error_limit_m=5.0, fall_roll_deg=60.0) == (ok, reason)
@@ -267,12 +271,22 @@ def test_nmpc_is_path_following_on_the_path_scenarios(monkeypatch):
         def __init__(self, model, reference, options):
             built.append((type(self).__name__, model.name, options.horizon))
 
+        def reset(self, t0, x0):
+            pass
+
+        def step(self, t, y):
+            pass
+
     monkeypatch.setattr(compare, "NMPCPathFollowing", type("NMPCPathFollowing", (Fake,), {}))
     monkeypatch.setattr(compare, "NMPCTracking", type("NMPCTracking", (Fake,), {}))
     o = CompareOptions()
-    for sc in ("eight-tracking", "eight-path", "agile-eight"):
-        compare._make_controller("nmpc", sc, motorcycle(tire="piecewise"), None, o)
+    made = [compare._make_controller("nmpc", sc, motorcycle(tire="piecewise"), None, o)
+            for sc in ("eight-tracking", "eight-path", "agile-eight")]
     assert [b[0] for b in built] == ["NMPCTracking", "NMPCPathFollowing", "NMPCPathFollowing"]
+    # by default the NMPC sees the filtered state (CompareOptions.nmpc_filter), the baselines the raw one
+    assert all(isinstance(c, FilteredController) and isinstance(c.controller, Fake) for c in made)
+    assert isinstance(compare._make_controller("nmpc", "eight-tracking", motorcycle(tire="piecewise"), None,
+                                               CompareOptions(nmpc_filter=False)), Fake)
     assert not compare.nmpc_is_path_following("eight-path", CompareOptions(nmpc_path_following=False))
     assert compare.quick_options().nmpc.horizon == compare.QUICK_NMPC_HORIZON  # the quick demo's shorter horizon
 
@@ -284,3 +298,14 @@ def test_wall_time_budget_stops_a_run_and_fails_it():
     assert r.metrics["success"] is False and r.metrics["success_reason"].startswith("wall-time budget exceeded")
     with pytest.raises(ConfigError, match="max_run_wall_s"):
         CompareOptions(max_run_wall_s=0.0)
+
+
+def test_normal_load_stats_find_the_first_negative_load():
+    """The first sample with min(F_fz, F_rz) < 0 is the wheel-lift time; none when loads stay positive."""
+    t = np.arange(6) * 0.02
+    ds = xr.Dataset({"F_fz": ("time", [900.0, 800.0, 10.0, -5.0, 30.0, 40.0]),
+                     "F_rz": ("time", [1000.0, 1100.0, 1200.0, 1300.0, -1.0, 1.0])}, coords={"time": t})
+    stats = compare._normal_load_stats(ds)
+    assert stats["wheel_lift_time_s"] == pytest.approx(0.06) and stats["min_normal_load_N"] == -5.0
+    ok = compare._normal_load_stats(ds.clip(min=1.0))
+    assert ok["wheel_lift_time_s"] is None and ok["min_normal_load_N"] == 1.0
