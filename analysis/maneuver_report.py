@@ -19,6 +19,40 @@ feedback controller that completes the lap.
 the plant's states and applied controls at the control instants, the path
 parameter ``tau`` the projection of the rear contact on the curve (the
 OCP's ``e_t = 0``) and ``nu = dtau/dt``.
+
+Measured on agile-eight-laptime (Ipopt, Radau 3, refinement from N = 40):
+
+* default NMPC (``NMPCOptions()``, noise Sec. 2.6.3 seed 0, stop 0.25 past
+  one lap): lap 10.16 s, also with ``laps=2``.  bench/results/nmpc_path.json's
+  9.78 s (same set-up) was written at commit 3c3e638, before the NMPC's
+  structured/compiled QP data (f888827, f1496a0).  The lap is
+  not admissible for the OCP: ``NMPCOptions.load_constraints`` is False, and
+  the plant's normal loads reach -12.8 m g (front) and -14.3 m g (rear),
+  ``D`` -0.54 (0.98 s of the lap with a negative load, 0.78 s with
+  ``D < 0.25``); on the OCP's own model (Table 2.1 tires) the guess has
+  ``D`` down to -1.14.  From it: N = 40 33.94 s (718 it.), N = 80 20.28 s
+  (145 it.), verified (1.5e-4 m, 0.033 deg).
+* NMPC with slip limits 0.03 (``--nmpc-slip-max 0.03``): lap 11.14 s,
+  loads >= 0.16 m g, ``D >= 0.64``; its samples meet every path constraint
+  of the OCP (corridor, loads, steer, slip, ``D >= 0.25``).  From it:
+  N = 40 33.83 s (176 it.), N = 80 15.13 s (164 it.), verified (1.4e-4 m,
+  0.038 deg); N = 80 directly 15.53 s (255 it.); N = 160 directly: local
+  infeasibility after 1819 it.
+* the same slip-limited NMPC on the OCP's own model as the plant
+  (``motorcycle(MotorcycleOptions(tire="smooth", sharpness=1000))``): lap
+  10.84 s, loads >= 0.056 m g, ``D >= 0.39``, corridor |e_n| <= 0.29 m: a
+  trajectory of the OCP's equations meeting every path constraint.  From it,
+  N = 80 directly: 18.28 s (281 it.), verified.
+
+So the OCP optimum is not bounded by the guess's lap time, even from an
+admissible trajectory of its own model.  What that guess does violate is
+the flying-lap (periodic) condition: the NMPC's first lap starts at the
+reference speed on its steady turn (`scenario_initial_state`, 11.8 m/s) and
+ends 3.0 m/s slower with 0.22 rad more roll (1.0 m/s for the default NMPC),
+so the NMPC lap times are standing-start-at-speed laps, not flying laps;
+and its controls change every 20 ms, the OCP's every T/N (0.135 s at N = 80).
+Open: whether a given-start OCP (the issue's alternative to periodic
+conditions) from the same guess keeps the guess's lap time.
 """
 
 from __future__ import annotations
@@ -101,6 +135,12 @@ class FeedbackLap:
         The §2.6.3 measurement noise was on (seed ``seed``).
     seed : int
     wall_time_s : float
+    physics : dict
+        Over the lap's control instants (path parameter within one period), on
+        the plant: ``min_F_fz_over_mg``, ``min_F_rz_over_mg`` (normal loads
+        over the weight; (2.31) needs >= 0), ``min_load_loop_margin`` (``D`` of
+        `load_loop_margin_function`; the maneuver OCP keeps ``D >= 0.25``), and
+        ``time_F_z_negative_s``, ``time_D_below_0.25_s`` (s).
     """
 
     dataset: object
@@ -110,12 +150,35 @@ class FeedbackLap:
     noise: bool
     seed: int
     wall_time_s: float
+    physics: dict
 
     def summary(self) -> dict:
         """JSON-ready description (no dataset)."""
         return {"controller": self.controller, "lap_time_s": self.lap_time_s, "termination": self.termination,
                 "noise": "Sec. 2.6.3 (seed %d)" % self.seed if self.noise else "none",
-                "wall_time_s": self.wall_time_s}
+                "wall_time_s": self.wall_time_s, "physics": self.physics}
+
+
+def _lap_physics(ds, plant: Model, period: float) -> dict:
+    """Normal loads and load-loop margin of the plant along the first lap (`FeedbackLap.physics`)."""
+    from singletrack.ocp.maneuvers import load_loop_margin_function
+
+    tc = np.asarray(ds["control_time"].values, float)
+    tau = np.asarray(ds["info_tau"].values, float)
+    k = tau <= tau[0] + period
+    if not np.any(k):
+        return {}
+    X = np.column_stack([ds[n].sel(time=tc).values for n in plant.state_names])[k]
+    U = np.column_stack([ds[n].sel(time=tc).values for n in plant.control_names])[k]
+    D = load_loop_margin_function(plant).map(int(k.sum()))
+    d = np.asarray(D(X.T, U.T, plant.p_default)).ravel()
+    P = dict(zip(plant.parameter_names, np.asarray(plant.p_default, float)))
+    mg = P["m"] * P["g"]
+    ffz, frz = ds["F_fz"].sel(time=tc).values[k] / mg, ds["F_rz"].sel(time=tc).values[k] / mg
+    dt = float(tc[1] - tc[0]) if tc.size > 1 else 0.0
+    return {"min_F_fz_over_mg": float(ffz.min()), "min_F_rz_over_mg": float(frz.min()),
+            "min_load_loop_margin": float(d.min()), "time_F_z_negative_s": float(((ffz < 0) | (frz < 0)).sum() * dt),
+            "time_D_below_0.25_s": float((d < 0.25).sum() * dt)}
 
 
 def nmpc_lap(name: str = "agile-eight-laptime", *, noise: bool = True, seed: int = 0, laps: float = 1.0,
@@ -189,7 +252,7 @@ def nmpc_lap(name: str = "agile-eight-laptime", *, noise: bool = True, seed: int
     desc = "default options" if options is None else repr(options)
     return FeedbackLap(ds, scenario_metrics(ds, ref.period)["lap_time_s"], term,
                        f"NMPCPathFollowing (prediction motorcycle coupled_smooth, plant coupled, {desc})",
-                       bool(noise), int(seed), wall)
+                       bool(noise), int(seed), wall, _lap_physics(ds, plant, float(ref.period)))
 
 
 def _projected_tau(ref, X: np.ndarray, Y: np.ndarray, s0: float) -> np.ndarray:
@@ -380,6 +443,20 @@ def add_maneuver_arguments(parser) -> None:
                              "path-following NMPC (laptime maneuvers; ~30-60 s of simulation)")
     parser.add_argument("--guess-noise", default="dissertation", choices=("dissertation", "none"),
                         help="measurement noise of the NMPC lap of --guess nmpc (Sec. 2.6.3, seed 0, or none)")
+    parser.add_argument("--nmpc-slip-max", type=float, default=None,
+                        help="slip-ratio limit |lambda_fs|, |lambda_rs| of that NMPC (default NMPCLimits: 0.1; "
+                             "0.03 keeps the plant's normal loads positive on agile-eight)")
+
+
+def _nmpc_options(slip_max: float | None):
+    """`NMPCOptions` with both slip-ratio limits at ``slip_max`` (None: the defaults)."""
+    if slip_max is None:
+        return None
+    from singletrack.mpc.nmpc import NMPCLimits, NMPCOptions
+
+    if not (0 < slip_max < 1):
+        raise ConfigError(f"--nmpc-slip-max {slip_max!r}; accepted: (0, 1)")
+    return NMPCOptions(limits=replace(NMPCLimits(), lambda_front_max=slip_max, lambda_rear_max=slip_max))
 
 
 def maneuver_cli(args) -> int:
@@ -397,7 +474,8 @@ def maneuver_cli(args) -> int:
 
         if args.name not in _SCENARIO:
             raise ConfigError(f"--guess nmpc: {args.name!r} has no closed curve; accepted: {', '.join(_SCENARIO)}")
-        lap = nmpc_lap(args.name, noise=getattr(args, "guess_noise", "dissertation") != "none")
+        lap = nmpc_lap(args.name, noise=getattr(args, "guess_noise", "dissertation") != "none",
+                       options=_nmpc_options(getattr(args, "nmpc_slip_max", None)))
         print(f"NMPC lap: {lap.termination}, lap time {lap.lap_time_s} s ({lap.wall_time_s:.1f} s wall)")
         md = build_maneuver(args.name, ManeuverOptions(**opts))[1]
         init = trajectory_guess(lap.dataset, md, scenario_reference(_SCENARIO[args.name]))
