@@ -889,20 +889,26 @@ def _reachability(system: ClosedLoop, **kw) -> Region:
         radii.append(a)
         pts.append(a * d)
     wall = time.perf_counter() - t0
-    pts = np.array(pts)
-    area = float(0.5 * abs(np.dot(pts[:, 0], np.roll(pts[:, 1], -1)) - np.dot(pts[:, 1], np.roll(pts[:, 0], -1))))
-    from matplotlib.path import Path
-
-    poly = Path(pts)
-
-    def member(Xq):
-        Xq = np.atleast_2d(np.asarray(Xq, dtype=float))
-        return poly.contains_points(Xq)
+    pts, area, member = _star_polygon(pts)
 
     stats = {"n_rays": n_rays, "horizon": T, "intervals": N, "bisections": nb,
              "note": "star-shaped polygon through the ray bisection points; per-ray fixed-horizon "
                      "min-energy OCP (casadi Opti + Ipopt) with |u| at the model bounds and x(T) = 0"}
     return Region("reachability", system.name, member, pts, area, False, stats, wall)
+
+
+def _star_polygon(points) -> tuple[np.ndarray, float, Callable[[np.ndarray], np.ndarray]]:
+    """The polygon through ray end points: vertices (n, 2), its area (shoelace) and a membership test."""
+    from matplotlib.path import Path
+
+    pts = np.array(points, dtype=float)
+    area = float(0.5 * abs(np.dot(pts[:, 0], np.roll(pts[:, 1], -1)) - np.dot(pts[:, 1], np.roll(pts[:, 0], -1))))
+    poly = Path(pts)
+
+    def member(Xq):
+        return poly.contains_points(np.atleast_2d(np.asarray(Xq, dtype=float)))
+
+    return pts, area, member
 
 
 def _reachability_ocp(system: ClosedLoop, **kw) -> Region:
@@ -949,15 +955,7 @@ def _reachability_ocp(system: ClosedLoop, **kw) -> Region:
         iters.append(int(res.iterations))
         pts.append(max(r, 0.0) * d)
     wall = time.perf_counter() - t0
-    pts = np.array(pts)
-    area = float(0.5 * abs(np.dot(pts[:, 0], np.roll(pts[:, 1], -1)) - np.dot(pts[:, 1], np.roll(pts[:, 0], -1))))
-    from matplotlib.path import Path
-
-    poly = Path(pts)
-
-    def member(Xq):
-        Xq = np.atleast_2d(np.asarray(Xq, dtype=float))
-        return poly.contains_points(Xq)
+    pts, area, member = _star_polygon(pts)
 
     stats = {"n_rays": n_rays, "horizon": T, "intervals": N, "approach": "ocp",
              "statuses": {s_: status.count(s_) for s_ in set(status)}, "iterations_total": int(sum(iters)),
