@@ -89,7 +89,7 @@ from singletrack.models import IntegratorOptions, motorcycle
 from singletrack.models.core import Model
 from singletrack.mpc.eic import EICTracking
 from singletrack.mpc.filtered import FilteredController, ModelStateFilter, StateFilterOptions
-from singletrack.mpc.nmpc import NMPCOptions, NMPCTracking, NMPCWeights
+from singletrack.mpc.nmpc import NMPCLimits, NMPCOptions, NMPCTracking, NMPCWeights
 from singletrack.mpc.nmpc_path import NMPCPathFollowing
 from singletrack.mpc.simulate import MeasurementNoise, Termination, roll_limit, simulate
 from singletrack.mpc.velocity_field import VelocityFieldOptions, VelocityFieldPathFollowing
@@ -236,10 +236,21 @@ QUICK_ROBUSTNESS_CASES = tuple(c for c in ROBUSTNESS_CASES
 NMPC_INPUT_RATE_WEIGHTS = (10.0, 1000.0, 1000.0)
 
 
+#: Slip-ratio limits of the compared NMPC's plans (front brake, rear both ways), inside the plant's
+#: actuator limits of 0.1 (`ACTUATOR_LIMITS`, which every controller gets).  The prediction model has
+#: no wheel lift, and with plans up to 0.1 the path-following NMPC lifted a wheel on agile-eight
+#: (rear slip at its 0.1 bound; negative normal load at 2.90 s, 1 of 8 robustness cases passed); with
+#: 0.05 the nominal 60 s run keeps every load above 78 N (lap 10.26 s, rms 0.071 m) and 6 of 8 cases
+#: pass, while eight-tracking is unchanged (rms 0.0203 m).  Measured with `run_case`, issue 5 note.
+NMPC_SLIP_RATIO_LIMIT = 0.05
+
+
 def _default_nmpc() -> NMPCOptions:
     # The NMPC's defaults (real-time iteration, N = 40, 4 RK4 substeps: `singletrack.mpc.nmpc`) with
-    # NMPC_INPUT_RATE_WEIGHTS.
-    return NMPCOptions(weights=NMPCWeights(input_rates=NMPC_INPUT_RATE_WEIGHTS))
+    # NMPC_INPUT_RATE_WEIGHTS and NMPC_SLIP_RATIO_LIMIT.
+    return NMPCOptions(weights=NMPCWeights(input_rates=NMPC_INPUT_RATE_WEIGHTS),
+                       limits=NMPCLimits(lambda_front_max=NMPC_SLIP_RATIO_LIMIT,
+                                         lambda_rear_max=NMPC_SLIP_RATIO_LIMIT))
 
 
 @dataclass(frozen=True)

@@ -201,7 +201,9 @@ Notes
 - Same plant (exact {tire} tires), same §2.6.3 noise (seed {seed}), same start (on the reference at
   its speed), same plant-side actuator limits (omega_sigma in [-1, 1] 1/s, lambda_fs in [0, 0.1] (front brakes
   only), lambda_rs in [-0.1, 0.1]), dt = {dt:g} s, {hz:g} Hz sample-and-hold, fall at |phi_b| > {fall:g} deg.
-- NMPC: `{nmpc_cls}` ({nmpc}) on the `{ptire}` prediction model, {nmpc_task}; {nmpc_input}.
+- NMPC: `{nmpc_cls}` ({nmpc}) on the `{ptire}` prediction model, {nmpc_task}; {nmpc_input}. Its plans keep
+  the slip ratios within {slip_f:g} (front) / {slip_r:g} (rear), inside the plant limits: the prediction model has
+  no wheel lift (analysis/compare.py, NMPC_SLIP_RATIO_LIMIT).
   EIC tracks the timed reference X_d(t). The velocity field ({vf} variant) follows the same curve with tau in
   place of t. The position error of a path follower is a *path-following* error (to the point X_d(tau) it paces
   on), that of a tracker a *tracking* error (to X_d(t)); a path follower's lap time is the time its path
@@ -258,6 +260,7 @@ def write_scenario_report(comp, out) -> Path:
                           nmpc=f"{n.mode}, N = {n.horizon}, dt = {n.dt:g} s, "
                                f"{n.qpsol if n.mode == 'rti' else n.solver}",
                           vf=o.vf_variant, t_rob=t_rob, nmpc_cls=meta["nmpc_controller"],
+                          slip_f=n.limits.lambda_front_max, slip_r=n.limits.lambda_rear_max,
                           nmpc_input=("it is fed the state of an EKF over its prediction model "
                                       "(`ModelStateFilter`), while EIC and the velocity field get the raw "
                                       "measurement" if o.nmpc_filter else "it gets the raw measurement, "
