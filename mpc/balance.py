@@ -250,9 +250,12 @@ class HierarchicalSMC:
         lam = ca.if_else(s1 * s2 >= 0, o.lam0, -o.lam0) if o.switching else o.lam0   # (6.13)
         return self._law(x, lam, d_hat)
 
-    def _law(self, x, lam, d_hat=0.0):
-        """(6.8)-(6.10) for a given lambda (number or expression, any sign) and estimate d_hat."""
-        f1, f2, b1, b2, b1w, b2w = self._terms(x)
+    def _law(self, x, lam, d_hat=0.0, terms=None):
+        """(6.8)-(6.10) for a given lambda (number or expression, any sign) and estimate d_hat.
+
+        ``terms``: ``(f1, f2, b1, b2, b1w, b2w)`` already evaluated at ``x`` (default: `_terms`).
+        """
+        f1, f2, b1, b2, b1w, b2w = self._terms(x) if terms is None else terms
         o = self.options
         s1, s2 = o.c1 * x[0] + x[1], o.c2 * x[2] + x[3]                     # (6.5)
         S = lam * s1 + s2
@@ -305,13 +308,6 @@ class HierarchicalSMC:
         s1, s2 = o.c1 * x[0] + x[1], o.c2 * x[2] + x[3]                     # (6.5)
         lam = o.lam0 if (s1 * s2 >= 0 or not o.switching) else -o.lam0    # (6.13)
         S = lam * s1 + s2
-        u1 = -(f1 + o.c1 * x[1]) / b1                                      # (6.8)
-        u2 = -(f2 + o.c2 * x[3]) / b2
-        bw = b2w + lam * b1w
-        brace = o.K * S + b2 * u1 + lam * b1 * u2
-        if self.observer is not None:
-            brace += bw * d_hat + S * bw**2 / self.observer.beta(b1w)     # (6.10)
-        uc = -brace / (b2 + lam * b1)
-        u = u1 + u2 + uc                                                   # (6.9)
+        u = float(self._law(x, lam, d_hat, terms=(f1, f2, b1, b2, b1w, b2w)))  # (6.8)-(6.10)
         self._u_prev = u
         return np.array([u, 0.0]), {"d_hat": d_hat, "S": S, "lam": lam}
