@@ -391,7 +391,7 @@ def _reference_xy(name: str):
     """The maneuver's reference curve for the path figure: the closed curve, or the lane change's cone edges."""
     if name != "lane-change":
         return maneuver_curve(name)
-    from singletrack.ocp.maneuvers import LaneChange
+    from singletrack.ocp.lane_change import LaneChange
 
     lc = LaneChange()
     X = np.linspace(0.0, lc.length, 600)
@@ -436,6 +436,11 @@ def add_maneuver_arguments(parser) -> None:
     parser.add_argument("--corridor", type=float, default=ManeuverOptions.corridor, help="half width w, m")
     parser.add_argument("--max-iter", type=int, default=ManeuverOptions.max_iter)
     parser.add_argument("--no-refine", action="store_true", help="no automatic mesh refinement")
+    parser.add_argument("--formulation", default=ManeuverOptions.formulation, choices=("spatial", "time"),
+                        help="independent variable of the laps: the curve parameter (curvilinear coordinates) "
+                             "or time (free final time)")
+    parser.add_argument("--tire", default=ManeuverOptions.tire, choices=("coupled_smooth", "smooth"),
+                        help="tire law of the OCP: smooth coupled (2.61)-(2.62) or smooth Table 2.1 (2.28)-(2.30)")
     parser.add_argument("--baseline", action="store_true",
                         help="also simulate the feedback baseline (velocity field; NMPC on agile-eight, ~30-60 s)")
     parser.add_argument("--guess", default=ManeuverOptions.guess, choices=GUESSES,
@@ -461,11 +466,13 @@ def _nmpc_options(slip_max: float | None):
 
 def maneuver_cli(args) -> int:
     """Run ``singletrack maneuver`` from parsed arguments; 0 when the OCP solved, 1 otherwise."""
-    from singletrack.ocp.maneuvers import build_maneuver
+    from singletrack.ocp.maneuvers import maneuver_model
 
     guess = getattr(args, "guess", ManeuverOptions.guess)
     opts = dict(N=args.N, solver=args.solver, transcription=args.transcription, degree=args.degree,
-                corridor=args.corridor, max_iter=args.max_iter, refine=not getattr(args, "no_refine", False))
+                corridor=args.corridor, max_iter=args.max_iter, refine=not getattr(args, "no_refine", False),
+                formulation=getattr(args, "formulation", ManeuverOptions.formulation),
+                tire=getattr(args, "tire", ManeuverOptions.tire))
     if guess in ("kinematic", "topp"):
         opts["guess"] = guess
     lap, init = None, None
@@ -477,10 +484,10 @@ def maneuver_cli(args) -> int:
         lap = nmpc_lap(args.name, noise=getattr(args, "guess_noise", "dissertation") != "none",
                        options=_nmpc_options(getattr(args, "nmpc_slip_max", None)))
         print(f"NMPC lap: {lap.termination}, lap time {lap.lap_time_s} s ({lap.wall_time_s:.1f} s wall)")
-        md = build_maneuver(args.name, ManeuverOptions(**opts))[1]
+        md = maneuver_model(args.name, ManeuverOptions(**opts))
         init = trajectory_guess(lap.dataset, md, scenario_reference(_SCENARIO[args.name]))
     res = run_maneuver(args.name, initial_guess=init, **opts)
-    model = build_maneuver(args.name, ManeuverOptions(**opts))[1]
+    model = maneuver_model(args.name, ManeuverOptions(**opts))
     if args.out:
         summary = write_report(args.name, res, model, args.out, ManeuverOptions(**opts),
                                baseline=getattr(args, "baseline", False) or lap is not None, lap=lap, guess=guess)

@@ -1,14 +1,17 @@
 """OCP benchmark: agile-eight-laptime with Ipopt, FATROP and a naive CasADi Opti formulation, in one process.
 
-A reference optimum is computed first (`run_maneuver` with mesh refinement,
-N = 40 -> 80).  For each N, every solver starts from that reference,
-interpolated onto its mesh (the same primal start for all), and each solve's
-wall time is capped (Ipopt ``max_wall_time``; FATROP by ``max_iter``):
+The maneuver is the default (spatial) formulation: ``tau`` the independent
+variable, the lap time the state ``t(tau_end)``.  A reference optimum is
+computed first (`run_maneuver` with mesh refinement).  For each N, every
+solver starts from that reference, interpolated onto its mesh (the same
+primal start for all), and each solve's wall time is capped (Ipopt
+``max_wall_time``; FATROP by ``max_iter``):
 
 * ``OCP`` (Radau-3, stage-wise layout) + Ipopt,
 * ``OCP`` (same NLP) + FATROP (structure detection "manual"),
-* a plain ``casadi.Opti`` multiple-shooting RK4 formulation written here
-  (no scaling, no stage ordering) + Ipopt: the baseline of the ratios.
+* a plain ``casadi.Opti`` multiple-shooting RK4 formulation of the same
+  spatial model written here (no scaling, no stage ordering) + Ipopt: the
+  baseline of the ratios.
 
 Reported per N: solve time, iterations, lap time, status; ratios
 ``ipopt/fatrop`` time and ``opti/ours`` time, and the relative lap-time
@@ -29,7 +32,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from singletrack.ocp.maneuvers import ManeuverOptions, build_maneuver, run_maneuver
+from singletrack.ocp.maneuvers import ManeuverOptions, build_maneuver, run_maneuver, spatial_guess, time_domain_lap
 from singletrack.ocp.ocp import InitialGuess, solver_available
 
 NAME = "agile-eight-laptime"
@@ -39,48 +42,46 @@ FATROP_MAX_ITER = 100  # FATROP has no wall-time option; 100 iterations measure 
 
 
 def naive_opti(N: int, guess: InitialGuess, max_iter: int) -> dict:
-    """Same problem as a straightforward Opti multiple-shooting RK4 transcription (no scaling, no ordering)."""
-    ocp, md, _ = build_maneuver(NAME, ManeuverOptions(N=N, transcription="multiple-shooting"))
+    """Same spatial problem as a straightforward Opti multiple-shooting RK4 transcription (no scaling, no ordering)."""
+    ocp, sm, _ = build_maneuver(NAME, ManeuverOptions(N=N, transcription="multiple-shooting"))
     opti = ca.Opti()
-    X = opti.variable(md.nx, N + 1)
-    U = opti.variable(md.nu, N)
-    T = opti.variable()
-    p = ca.DM(md.p_default)
-    h = T / N
+    Z = opti.variable(sm.nx, N + 1)
+    U = opti.variable(sm.nu, N)
+    p = ca.DM(sm.p_default)
+    h = float(ocp.final_time) / N  # the independent variable is tau, on [0, period]
     for k in range(N):
-        xk, uk = X[:, k], U[:, k]
-        k1 = md.f(xk, uk, p)
-        k2 = md.f(xk + h / 2 * k1, uk, p)
-        k3 = md.f(xk + h / 2 * k2, uk, p)
-        k4 = md.f(xk + h * k3, uk, p)
-        opti.subject_to(X[:, k + 1] == xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4))
+        zk, uk = Z[:, k], U[:, k]
+        k1 = sm.f(zk, uk, p)
+        k2 = sm.f(zk + h / 2 * k1, uk, p)
+        k3 = sm.f(zk + h / 2 * k2, uk, p)
+        k4 = sm.f(zk + h * k3, uk, p)
+        opti.subject_to(Z[:, k + 1] == zk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4))
     for k in range(N + 1):
         uk = U[:, min(k, N - 1)]
         for c in ocp._path:  # the same constraint functions the OCP uses
-            val = c.fun(X[:, k], uk, p)
+            val = c.fun(Z[:, k], uk, p)
             opti.subject_to(opti.bounded(ca.DM(c.lower), val, ca.DM(c.upper)))
-        opti.subject_to(opti.bounded(ocp.x_lo, X[:, k], ocp.x_hi))
+        opti.subject_to(opti.bounded(ocp.x_lo, Z[:, k], ocp.x_hi))
     for k in range(N):
         opti.subject_to(opti.bounded(ocp.u_lo, U[:, k], ocp.u_hi))
     for c in ocp._boundary:
-        opti.subject_to(opti.bounded(ca.DM(c.lower), c.fun(X[:, 0], X[:, N], T), ca.DM(c.upper)))
-    opti.subject_to(X[md.x.index("tau"), 0] == ocp.x0_lo[md.x.index("tau")])
-    opti.subject_to(X[md.x.index("tau"), N] == ocp.xf_lo[md.x.index("tau")])
-    opti.subject_to(opti.bounded(ocp.T_bounds[0], T, ocp.T_bounds[1]))
-    opti.minimize(T)
-    xg, _ = guess.at(np.linspace(0, 1, N + 1))
+        opti.subject_to(opti.bounded(ca.DM(c.lower), c.fun(Z[:, 0], Z[:, N], ocp.final_time), ca.DM(c.upper)))
+    it_, itau = sm.x.index("t"), sm.x.index("tau")
+    opti.subject_to(Z[it_, 0] == 0)
+    opti.subject_to(Z[itau, 0] == 0)
+    opti.minimize(Z[it_, N])
+    zg, _ = guess.at(np.linspace(0, 1, N + 1))
     _, ug = guess.at((np.arange(N) + 0.5) / N)
-    opti.set_initial(X, xg.T)
+    opti.set_initial(Z, zg.T)
     opti.set_initial(U, ug.T)
-    opti.set_initial(T, guess.final_time)
     opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes", "max_iter": max_iter,
                                                   "max_wall_time": OPTI_WALL_CAP_S})
     t0 = time.perf_counter()
     try:
         sol = opti.solve()
-        Tv, ok = float(sol.value(T)), True
+        Tv, ok = float(sol.value(Z[it_, N])), True
     except RuntimeError:
-        Tv, ok = float(opti.debug.value(T)), False
+        Tv, ok = float(opti.debug.value(Z[it_, N])), False
     wall = time.perf_counter() - t0
     st = opti.stats()
     it = int(st.get("iter_count", -1))
@@ -90,11 +91,13 @@ def naive_opti(N: int, guess: InitialGuess, max_iter: int) -> dict:
 
 
 def ours(N: int, solver: str, guess: InitialGuess, max_iter: int) -> dict:
-    ocp, md, _ = build_maneuver(NAME, ManeuverOptions(N=N, solver=solver))
-    opts = {"max_iter": max_iter, "max_wall_time": WALL_CAP_S} if solver == "ipopt" else {"max_iter": FATROP_MAX_ITER}
-    res = ocp.solve(solver, opts, initial_guess=guess)
+    opts = ManeuverOptions(N=N, solver=solver)
+    ocp, sm, _ = build_maneuver(NAME, opts)
+    sopts = {"max_iter": max_iter, "max_wall_time": WALL_CAP_S} if solver == "ipopt" else {"max_iter": FATROP_MAX_ITER}
+    res = ocp.solve(solver, sopts, initial_guess=guess)
+    lap = time_domain_lap(res, sm, opts, NAME)
     return {"method": "radau3", "solver": solver, "N": N, "status": res.status.value, "message": res.message,
-            "success": res.success, "lap_time_s": res.final_time, "iterations": res.iterations,
+            "success": res.success, "lap_time_s": lap.final_time, "iterations": res.iterations,
             "solve_time_s": res.wall_time_s, "constraint_violation": res.constraint_violation,
             "time_per_iteration_s": res.wall_time_s / max(res.iterations, 1)}
 
@@ -108,7 +111,7 @@ def main(argv: list[str]) -> None:
                "lap_time_s": ref.final_time, "mesh_history": ref.stats.get("mesh_history"),
                "total_time_s": time.perf_counter() - t0}
     print(json.dumps(ref_row, default=str), flush=True)
-    guess = InitialGuess(ref.t, ref.x, ref.u, ref.final_time)
+    guess = spatial_guess(build_maneuver(NAME, ManeuverOptions(N=8))[1], ref)  # the reference, in tau
     rows = [ref_row]
     for N in Ns:
         base = naive_opti(N, guess, max_iter)

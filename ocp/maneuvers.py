@@ -8,25 +8,50 @@
                             (`LaneChange`; coasting: no longitudinal slip)
 ==========================  ================================================================
 
-Formulation (time domain, path parameter as a state)
-----------------------------------------------------
+Formulation (default: spatial)
+------------------------------
 The Lissajous curves (2.66)-(2.67) are ``P(tau) = (a_x sin(w_x tau), a_y cos(w_y tau))``
-with a period ``tau_end``.  The motorcycle model (smooth tires, the
-piecewise law's differentiable stand-in) is augmented with the path
-parameter ``tau`` as a ninth state and its rate ``nu = dtau/dt >= 0`` as a
-fourth control.  At every node and collocation point
+with a period ``tau_end``.  The laps are solved in the curvilinear
+coordinates of the curve with ``tau`` as the independent variable
+(`singletrack.ocp.spatial`): states ``e_n, e_psi`` (normal offset and
+heading error), the body states ``phi_b, dphi_b, v_rx, v_ry, sigma``, time
+``t`` and ``tau``; the cost is the Mayer term ``t(tau_end)``; the mesh is
+uniform in ``tau``, i.e. fixed in space.  At every node and collocation point
 
-* ``e_t = (r - P(tau)) . t(tau) = 0``: ``P(tau)`` is the foot point of the
-  rear contact ``r = (X, Y)`` (t, n the unit tangent and normal);
-* ``|e_n| = |(r - P(tau)) . n(tau)| <= w``: the corridor;
+* ``|e_n| <= w``: the corridor (a state bound);
 * normal loads ``F_fz, F_rz >= 0`` (2.31); ``|phi_b| <= phi_max``,
   ``|phi_s| <= steer_max`` (2.2), ``|omega_sigma| <= steer_rate_max``;
-* side-slip ratios within the peak ``tan(lambda_gm)`` of (2.29) (the
-  stable range of the tire), longitudinal slips within ``lambda_sm``;
+* the arguments of the tire laws within ``slip_margin`` of their peaks
+  (the stable range): ``|lambda_eq| <= slip_margin lambda_gm(lambda_s)``
+  for the camber-equivalent side slips of (2.30), with ``lambda_gm`` of the
+  coupled law (2.62) (or ``tan(lambda_gm)`` of Table 2.1 with
+  ``tire="smooth"``), and ``|lambda_s| <= slip_margin lambda_sm0`` (2.61);
   rear-only traction (Remark 2.3): ``lambda_fs >= 0`` (front brakes only);
-* ``v_rx >= v_min``;
+* ``v_rx >= v_min``, ``s_dot >= v_min / 2`` and
+  ``|e_psi| <= SPATIAL_HEADING_ERROR_MAX`` (the map stays one to one);
 * the load-transfer loop margin ``D = det(M + J_F G) / det(M) >= 0.25``
   (`load_loop_margin_function`).
+
+Flying lap: periodic in every state but ``t`` and ``tau``.  The result is
+mapped back to time (`time_domain_lap`) and verified there: each interval's
+controls are re-integrated with CVODES on the Cartesian model (time as the
+independent variable), an independent check of the spatial transcription.
+
+The tire law is the smooth coupled law (2.61)-(2.62) (``tire="coupled_smooth"``,
+the issue's choice and the law of the closed-loop comparisons' plant).  Its
+peak force-to-load ratios are high, ``k_0x lambda_sm0 / F_nom = 2.8`` and
+``k_0y lambda_gm0 / F_nom = 1.65`` at Sec. 2.6.1's constants (Table 2.1's
+law: 2.6 and 1.57; errata E15, E47), so the minimum-time laps ride at the
+limits of wheel lift (one normal load at 0) and of lean.
+
+The time formulation (``formulation="time"``: time as the independent
+variable, free final time, ``tau`` a ninth state with rate ``nu`` a fourth
+control and the foot-point equality ``e_t = (r - P(tau)) . t(tau) = 0``) is
+kept for comparison.  It finds poor local optima: on agile-eight-laptime
+15.8-31.5 s from the kinematic guess (Table 2.1's law), and from the spatial
+optimum (7.72 s) it moves away to 29.55 s (N = 40, 952 iterations) and stops
+at the iteration limit at N = 80.  The spatial formulation reaches 7.72 s
+from the kinematic guess in 66 iterations (N = 40, 2.7 s).
 
 Why the loop margin
 -------------------
@@ -52,21 +77,18 @@ each node (`OCPResult.verify`); N doubles until the position deviation is
 below 1 cm and the roll deviation below 0.5 deg (the issue's criteria), each
 mesh warm-started from the coarser solution.
 
-Boundary conditions: ``tau(0) = 0``, ``tau(T) = tau_end``, periodic
-(flying lap) conditions on the motorcycle states but ``X, Y`` and an equal
+Time formulation's boundary conditions: ``tau(0) = 0``, ``tau(T) = tau_end``,
+periodic conditions on the motorcycle states but ``X, Y`` and an equal
 normal offset ``e_n(T) = e_n(0)`` (which makes ``X, Y`` periodic without a
-redundant equality).  The cost is ``T``.
-The initial guess is kinematic: constant speed along the curve with the
-steady-turn roll ``atan(v^2 kappa / g)`` and steer ``l kappa``; the
+redundant equality).
+The default initial guess is kinematic: constant speed along the curve with
+the steady-turn roll ``atan(v^2 kappa / g)`` and steer ``l kappa``; the
 velocity-field baseline of Sec. 2.6.2 does not complete (2.67) in our
 simulations (``bench/results/ch2_scenarios.json``: it falls), so there is no
-baseline lap to start from or compare with on (2.67); on (2.66) it completes
-a lap in 40.06 s (`singletrack.analysis.maneuver_report.baseline_lap`).
-The optimum is local: Ipopt's answer depends on the mesh (N = 40: 31.48 s,
-N = 80: 18.23 s from the N = 40 solution), and the point-mass TOPP on the
-fixed curve (`singletrack.ocp.topp`, friction ellipse at 0.9 of the tire
-peaks, 55 deg lean) is 8.52 s: a quasi-static bound that ignores roll
-dynamics and the steer-rate limit, not a certificate.
+velocity-field lap to start from or compare with on (2.67): the feedback
+baseline there is the path-following NMPC
+(`singletrack.analysis.maneuver_report.nmpc_lap`); on (2.66) the velocity
+field completes a lap in 40.06 s (`singletrack.analysis.maneuver_report.baseline_lap`).
 """
 
 from __future__ import annotations
@@ -82,12 +104,20 @@ from singletrack.models.ch2_motorcycle import MotorcycleOptions, motorcycle
 from singletrack.models.core import Model
 from singletrack.ocp import paths
 from singletrack.ocp.ocp import OCP, InitialGuess
+from singletrack.ocp.contact_limits import (
+    contact_limit_rows,
+    load_loop_margin_function,
+    longitudinal_peak,
+    tire_and_steer_rows,
+)
+from singletrack.ocp.lane_change import LaneChange, build_lane_change
 from singletrack.ocp.result import OCPResult, Status
+from singletrack.ocp.spatial import CurveFrame, from_cartesian, spatial_model, to_cartesian
 from singletrack.ocp.transcription import TranscriptionOptions
 
 __all__ = ["ManeuverOptions", "MANEUVERS", "augmented_model", "build_maneuver", "kinematic_guess",
-           "LaneChange", "load_loop_margin_function", "maneuver_curve", "run_maneuver", "topp_guess",
-           "verification_errors"]
+           "LaneChange", "load_loop_margin_function", "maneuver_curve", "maneuver_model", "run_maneuver",
+           "spatial_guess", "time_domain_lap", "topp_guess", "verification_errors"]
 
 MANEUVERS = ("agile-eight-laptime", "eight-laptime", "lane-change")
 
@@ -120,6 +150,17 @@ class ManeuverOptions:
         Slips are kept within ``slip_margin`` times the peaks ``lambda_sm``,
         ``tan(lambda_gm)``: the smooth law's kink sits at the peak, and a
         constraint active on a kink stalls Newton's method (0 < margin <= 1).
+    tire : {"coupled_smooth", "smooth"}
+        Tire law of the OCP model (`MotorcycleOptions.tire`): the smooth
+        coupled law (2.61)-(2.62) of Sec. 2.6.1 (the issue's choice, and
+        the law of the closed-loop comparisons' plant), or the smooth form
+        of Table 2.1's uncoupled piecewise law (2.28)-(2.30).
+    contact_limits : bool
+        Impose the contact-force limits of `singletrack.ocp.contact_limits`
+        (True): per wheel the friction ellipse of the slip-law force plus the
+        reaction of the kinematic yaw (2.5), at the dynamic normal load,
+        which must be >= 0.  The tire laws alone do not bound the yaw
+        reaction (errata E47).
     sharpness : float
         Softplus sharpness of the smooth tire law (`MotorcycleOptions.sharpness`), 1.
     load_loop_margin : float
@@ -150,6 +191,12 @@ class ManeuverOptions:
         Verification tolerance on ``X, Y``, m (the issue: 1 cm).
     roll_tol_deg : float
         Verification tolerance on ``phi_b``, deg (the issue: 0.5 deg).
+    formulation : {"spatial", "time"}
+        Independent variable of the lap maneuvers: the curve parameter
+        ``tau`` (`singletrack.ocp.spatial`: curvilinear coordinates, the
+        mesh fixed in space, the lap time a state) or time (free final
+        time, ``tau`` a state with the foot-point equality).  The lane
+        change is always in time.  Results are returned in time either way.
     homotopy : bool
         Solve a fixed-time corridor-tracking OCP first (from the kinematic
         guess) and start the minimum-time OCP from its solution.  Off by
@@ -169,11 +216,14 @@ class ManeuverOptions:
     v_guess: float | None = None
     max_iter: int = 2000
     homotopy: bool = False
+    formulation: str = "spatial"
     refine: bool = True
     guess: str = "kinematic"
     max_N: int = 320
     position_tol: float = 0.01
     roll_tol_deg: float = 0.5
+    tire: str = "coupled_smooth"
+    contact_limits: bool = True
     sharpness: float = 1000.0
     slip_margin: float = 0.9
     load_loop_margin: float = 0.25
@@ -188,6 +238,12 @@ class ManeuverOptions:
                 raise ConfigError(f"ManeuverOptions.{name} = {v!r}; accepted: finite > 0")
         if self.phi_max_deg >= 90 or self.steer_max_deg >= 90:
             raise ConfigError("ManeuverOptions: phi_max_deg and steer_max_deg must be < 90")
+        if self.formulation not in ("spatial", "time"):
+            raise ConfigError(f"ManeuverOptions.formulation = {self.formulation!r}; accepted: 'spatial', 'time'")
+        if self.homotopy and self.formulation == "spatial":
+            raise ConfigError("ManeuverOptions: homotopy is a phase of the time formulation; pass formulation='time'")
+        if self.tire not in ("coupled_smooth", "smooth"):
+            raise ConfigError(f"ManeuverOptions.tire = {self.tire!r}; accepted: 'coupled_smooth', 'smooth'")
         if self.guess not in ("kinematic", "topp"):
             raise ConfigError(f"ManeuverOptions.guess = {self.guess!r}; accepted: 'kinematic', 'topp'")
         if int(self.max_N) != self.max_N or self.max_N < 4:
@@ -228,38 +284,6 @@ def augmented_model(base: Model) -> Model:
         control_bounds=(list(base.u.lower) + [0.0], list(base.u.upper) + [math.inf]),
         outputs=outs, metadata=dict(base.metadata, augmented_from=base.name),
     )
-
-
-def load_loop_margin_function(base: Model) -> ca.Function:
-    """``D(x, u, p) = det(M + J_F G) / det(M)``: the conditioning of the load-transfer loop (2.31).
-
-    The Ch.2 model's accelerations solve ``(M + J_F G) acc = -(b + J_F F_0)``
-    where the tire forces ``F = F_0 + G acc`` depend on the accelerations
-    through the normal loads (2.31) (`models.ch2_motorcycle.motorcycle`).
-    ``D = 1`` without slip (``G = 0``); it falls as the slips' force
-    coefficients times ``h_b / l`` approach 1 (e.g. front braking against
-    rear traction near wheel lift), where the loads and accelerations go to
-    infinity: the rigid no-pitch model has no meaning there.  ``1 / D``
-    bounds the loads' amplification by the loop.
-
-    Parameters
-    ----------
-    base : Model
-        The Ch.2 motorcycle (``metadata["implicit"]`` present).
-
-    Returns
-    -------
-    casadi.Function
-        ``(x (8,), u (3,), p (n_p,)) -> D`` (dimensionless).
-    """
-    imp = base.metadata.get("implicit")
-    if imp is None:
-        raise ConfigError(f"load_loop_margin_function: model {base.name!r} has no metadata['implicit']")
-    x, u, p = ca.SX.sym("x", base.nx), ca.SX.sym("u", base.nu), ca.SX.sym("p", base.np)
-    acc = ca.SX.sym("acc", imp.size1_in(2))
-    out = imp(x=x, u=u, acc=acc, p=p)
-    jac = ca.jacobian(out["residual"], acc)  # M + J_F G: the residual is affine in acc
-    return ca.Function("load_loop_margin", [x, u, p], [ca.det(jac) / ca.det(out["M"])], ["x", "u", "p"], ["D"])
 
 
 def _lissajous(name: str) -> paths.LissajousTrajectory:
@@ -344,21 +368,60 @@ def _v_guess(tr, model) -> float:
     return float(math.sqrt(0.5 * float(model.metadata["params"].g) / k))
 
 
+def _slip_bounds(options: ManeuverOptions, base: Model) -> dict:
+    """Control bounds of the lap maneuvers: steer rate, front braking only, slips within the stable range."""
+    if not 0 < options.slip_margin <= 1:
+        raise ConfigError(f"ManeuverOptions.slip_margin = {options.slip_margin!r}; accepted: (0, 1]")
+    lam_sm = options.slip_margin * longitudinal_peak(base)
+    return dict(omega_sigma=(-options.steer_rate_max, options.steer_rate_max),
+                lambda_fs=(0.0, lam_sm), lambda_rs=(-lam_sm, lam_sm))
+
+
+_LAP_X_SCALE = {"X": 10.0, "Y": 10.0, "v_rx": 10.0, "phi_b": 0.5, "sigma": 0.2}  # typical magnitudes
+
+
+def _lap_motorcycle(options: ManeuverOptions) -> Model:
+    return motorcycle(options=MotorcycleOptions(tire=options.tire, sharpness=options.sharpness))
+
+
+def maneuver_model(name: str, options: ManeuverOptions | None = None) -> Model:
+    """The model of the (time-domain) `OCPResult` that `run_maneuver` returns for ``name``.
+
+    The augmented motorcycle (`augmented_model`: ``+ tau``, ``+ nu``) for the
+    laps, whatever the formulation; the motorcycle for the lane change.
+    ``result.verify(maneuver_model(name, options))`` re-simulates a result.
+    """
+    options = options or ManeuverOptions()
+    if name == "lane-change":
+        return _lap_motorcycle(options)
+    _lissajous(name)
+    return augmented_model(_lap_motorcycle(options))
+
+
 def build_maneuver(name: str, options: ManeuverOptions | None = None, *, tracking_time: float | None = None
                    ) -> tuple[OCP, Model, InitialGuess]:
-    """The OCP of maneuver ``name``, its (augmented) model and its default initial guess.
+    """The OCP of maneuver ``name``, its model and its default initial guess.
 
-    With ``tracking_time`` the OCP is the first homotopy phase instead: fixed
-    final time, cost ``int (e_n^2 + 0.1 omega_sigma^2) dt`` (m^2 s), same constraints.
+    For the laps the model is the spatial one (`singletrack.ocp.spatial.spatial_model`)
+    when ``options.formulation == "spatial"`` (the default), the augmented
+    one (`augmented_model`) when it is ``"time"``.
+
+    With ``tracking_time`` (time formulation only) the OCP is the first
+    homotopy phase instead: fixed final time, cost
+    ``int (e_n^2 + 0.1 omega_sigma^2) dt`` (m^2 s), same constraints.
     Its solution is dynamically consistent and starts the minimum-time phase.
     """
     options = options or ManeuverOptions()
     if name == "lane-change":
         if tracking_time is not None:
             raise ConfigError("build_maneuver: lane-change has no tracking (homotopy) phase")
-        return _build_lane_change(options)
+        return build_lane_change(options)
+    if options.formulation == "spatial":
+        if tracking_time is not None:
+            raise ConfigError("build_maneuver: the tracking (homotopy) phase needs formulation='time'")
+        return _build_lap_spatial(name, options)
     tr = _lissajous(name)
-    base = motorcycle(options=MotorcycleOptions(tire="smooth", sharpness=options.sharpness))
+    base = _lap_motorcycle(options)
     md = augmented_model(base)
     P = dict(zip(md.parameter_names, md.p_default))
     ix, iu = md.x.index, md.u.index
@@ -368,19 +431,13 @@ def build_maneuver(name: str, options: ManeuverOptions | None = None, *, trackin
     T_g = path_len / v_g
     ocp = OCP(md, options.N, final_time=tracking_time, final_time_bounds=(0.2 * T_g, 5.0 * T_g), final_time_guess=T_g,
               transcription=TranscriptionOptions(method=options.transcription, degree=options.degree),
-              x_scale={"X": 10.0, "Y": 10.0, "v_rx": 10.0, "tau": tau_end, "phi_b": 0.5, "sigma": 0.2},
+              x_scale=dict(_LAP_X_SCALE, tau=tau_end),
               u_scale={"nu": tau_end / T_g, "lambda_fs": 0.05, "lambda_rs": 0.05})
     phi_max, steer_max = math.radians(options.phi_max_deg), math.radians(options.steer_max_deg)
     ocp.set_state_bounds(phi_b=(-phi_max, phi_max), v_rx=(options.v_min, math.inf),
                          sigma=(-math.tan(steer_max), math.tan(steer_max)))
-    if not 0 < options.slip_margin <= 1:
-        raise ConfigError(f"ManeuverOptions.slip_margin = {options.slip_margin!r}; accepted: (0, 1]")
-    lam_sm = options.slip_margin * float(P["lambda_sm"])
-    ocp.set_control_bounds(omega_sigma=(-options.steer_rate_max, options.steer_rate_max),
-                           lambda_fs=(0.0, lam_sm), lambda_rs=(-lam_sm, lam_sm))
+    ocp.set_control_bounds(**_slip_bounds(options, base))
     w = options.corridor
-    m_g = float(P["m"]) * float(P["g"])
-    gam = options.slip_margin * math.tan(float(P["lambda_gm"]))
 
     def geometric(x, u, p):
         Xd, Yd, tx, ty = _curve_sym(tr, x[ix("tau")])
@@ -389,16 +446,13 @@ def build_maneuver(name: str, options: ManeuverOptions | None = None, *, trackin
 
     ocp.add_path_constraint(geometric, [0.0, -w], [0.0, w], name="corridor")
     h = md.output_function
-
-    loop = load_loop_margin_function(base)
-
-    def physical(x, u, p):
-        o = h(x=x, u=u, p=p)
-        return ca.vertcat(o["F_fz"] / m_g, o["F_rz"] / m_g, o["phi_s"], o["lambda_fgamma"], o["lambda_rgamma"],
-                          loop(x[:base.nx], u[:base.nu], p))
-
-    ocp.add_path_constraint(physical, [0.0, 0.0, -steer_max, -gam, -gam, options.load_loop_margin],
-                            [math.inf, math.inf, steer_max, gam, gam, math.inf], name="tire_and_steer")
+    rows, lo, hi = tire_and_steer_rows(base, options)
+    ocp.add_path_constraint(lambda x, u, p: rows(h(x=x, u=u, p=p), x[:base.nx], u[:base.nu], p), lo, hi,
+                            name="tire_and_steer")
+    if options.contact_limits:
+        c_rows, c_lo, c_hi = contact_limit_rows(base)
+        ocp.add_path_constraint(lambda x, u, p: c_rows(x[:base.nx], u[:base.nu], p), c_lo, c_hi,
+                                name="contact_limits")
     ocp.fix_initial(tau=0.0)
     ocp.fix_final(tau=tau_end)
     # Flying lap: periodic in every state but X, Y, whose periodicity follows from tau(T) = tau(0) + period,
@@ -423,125 +477,130 @@ def build_maneuver(name: str, options: ManeuverOptions | None = None, *, trackin
     return ocp, md, kinematic_guess(md, tr, v_g)
 
 
-@dataclass(frozen=True)
-class LaneChange:
-    """Geometry of the ISO 3888-1-like double lane change (all lengths in m).
+# Heading error bound of the spatial laps, rad: keeps tau_dot > 0 (the map to curvilinear coordinates one to one);
+# a bound, not a modelling choice: it must not be active at the optimum (checked in the tests).
+SPATIAL_HEADING_ERROR_MAX = math.pi / 3
 
-    Sections along X: entry lane ``[0, l1]``, transition ``l2``, offset lane
-    ``l3`` (centre shifted by ``offset`` to the right, SAE +Y), transition
-    ``l4``, exit lane ``l5``.  Lane widths follow ISO 3888-1's rule
-    ``(1.1, 1.2, 1.3) * width + 0.25`` with the vehicle width ``width``
-    (0.8 m for a motorcycle: an assumption, ISO 3888-1 is written for cars).
-    The rear contact point (X, Y) stays within the cone envelope: lower edge
-    ``lo(X)``, upper edge ``hi(X)``; in the transitions only the outer cones
-    bind.  The edges are blended with logistic steps of length ``blend``
-    so that the constraint is smooth.
+
+def _build_lap_spatial(name: str, options: ManeuverOptions) -> tuple[OCP, Model, InitialGuess]:
+    """Flying lap in curvilinear coordinates: ``min t(tau_end)`` with the mesh uniform in ``tau``.
+
+    States ``e_n, e_psi, phi_b, dphi_b, v_rx, v_ry, sigma, t, tau``
+    (`spatial.spatial_model`); the corridor is the bound ``|e_n| <= w``; the
+    lap is periodic in every state but ``t`` and ``tau``; ``t(0) = tau(0) = 0``.
     """
-
-    l1: float = 15.0
-    l2: float = 30.0
-    l3: float = 25.0
-    l4: float = 25.0
-    l5: float = 15.0
-    offset: float = 3.5
-    width: float = 0.8
-    blend: float = 0.25
-
-    @property
-    def length(self) -> float:
-        return self.l1 + self.l2 + self.l3 + self.l4 + self.l5
-
-    @property
-    def half_widths(self) -> tuple[float, float, float]:
-        return tuple(0.5 * (k * self.width + 0.25) for k in (1.1, 1.2, 1.3))
-
-    def edges(self, X):
-        """``(lo(X), hi(X))`` of the cone envelope (CasADi or numpy X)."""
-        exp = ca.exp if isinstance(X, (ca.SX, ca.MX)) else np.exp
-        step = lambda a: 1.0 / (1.0 + exp(-(X - a) / self.blend))  # noqa: E731
-        w1, w3, w5 = self.half_widths
-        x2, x3, x4, x5 = (self.l1, self.l1 + self.l2, self.l1 + self.l2 + self.l3,
-                          self.l1 + self.l2 + self.l3 + self.l4)
-        lo = -w1 + (self.offset - w3 + w1) * (step(x3) - step(x4)) + (w1 - w5) * step(x4)
-        hi = w1 + (self.offset + w3 - w1) * (step(x2) - step(x5)) + (w5 - w1) * step(x5)
-        return lo, hi
-
-    def centreline(self, X: np.ndarray) -> np.ndarray:
-        """A smooth (cosine) centreline through the lanes, for the initial guess, m."""
-        X = np.asarray(X, dtype=float)
-        a2, a3 = self.l1, self.l1 + self.l2
-        a4, a5 = a3 + self.l3, a3 + self.l3 + self.l4
-        up = np.clip((X - a2) / (a3 - a2), 0, 1)
-        down = np.clip((X - a4) / (a5 - a4), 0, 1)
-        return self.offset * (0.5 - 0.5 * np.cos(np.pi * up)) - self.offset * (0.5 - 0.5 * np.cos(np.pi * down))
-
-
-def _lane_change_guess(model: Model, lc: LaneChange, v: float, n: int = 400) -> InitialGuess:
-    """Constant-speed pass along the cosine centreline with steady-turn roll and steer."""
-    T = lc.length / v
-    t = np.linspace(0.0, T, n + 1)
-    X = v * t
-    Y = lc.centreline(X)
-    dY = np.gradient(Y, X)
-    d2Y = np.gradient(dY, X)
-    kappa = d2Y / (1 + dY**2) ** 1.5
-    pr = model.metadata["params"]
-    x = np.zeros((n + 1, model.nx))
-    ix = model.x.index
-    x[:, ix("X")], x[:, ix("Y")], x[:, ix("psi")] = X, Y, np.arctan(dY)
-    x[:, ix("phi_b")] = np.arctan(v**2 * kappa / float(pr.g))
-    x[:, ix("dphi_b")] = np.gradient(x[:, ix("phi_b")], t)
-    x[:, ix("v_rx")] = v
-    x[:, ix("sigma")] = float(pr.l) * kappa
-    u = np.zeros((n + 1, model.nu))
-    u[:, model.u.index("omega_sigma")] = np.gradient(x[:, ix("sigma")], t)
-    return InitialGuess(t, x, u, T)
-
-
-def _build_lane_change(options: ManeuverOptions, lc: LaneChange | None = None) -> tuple[OCP, Model, InitialGuess]:
-    """Double lane change at maximum entry speed: min ``-v_rx(0)``, upright and straight at entry and exit.
-
-    Coasting (the ISO 3888-1 driver releases the throttle at the entry
-    gate): both slip ratios are held at 0, so steering ``omega_sigma`` is
-    the only control.  The final time is free; ``X(T)`` is the end of the
-    exit lane, and the final heading, roll, roll rate and steer are zero.
-    """
-    lc = lc or LaneChange()
-    md = motorcycle(options=MotorcycleOptions(tire="smooth", sharpness=options.sharpness))
-    P = dict(zip(md.parameter_names, md.p_default))
-    v_g = options.v_guess or 12.0
-    T_g = lc.length / v_g
-    ocp = OCP(md, options.N, final_time=None, final_time_bounds=(0.2 * T_g, 5.0 * T_g), final_time_guess=T_g,
+    tr = _lissajous(name)
+    base = _lap_motorcycle(options)
+    sm = spatial_model(base, CurveFrame.lissajous(tr), name=f"{base.name}_{name.replace('-', '_')}")
+    P = dict(zip(sm.parameter_names, sm.p_default))
+    tau_end = float(tr.period)
+    v_g = options.v_guess or _v_guess(tr, base)
+    T_g = tr.path().length / v_g
+    ocp = OCP(sm, options.N, final_time=tau_end,
               transcription=TranscriptionOptions(method=options.transcription, degree=options.degree),
-              x_scale={"X": lc.length, "Y": lc.offset, "v_rx": 10.0, "phi_b": 0.5, "sigma": 0.2})
+              x_scale={"e_n": 1.0, "e_psi": 0.2, "v_rx": 10.0, "phi_b": 0.5, "sigma": 0.2, "t": T_g,
+                       "tau": tau_end},
+              u_scale={"lambda_fs": 0.05, "lambda_rs": 0.05})
     phi_max, steer_max = math.radians(options.phi_max_deg), math.radians(options.steer_max_deg)
-    ocp.set_state_bounds(phi_b=(-phi_max, phi_max), v_rx=(options.v_min, math.inf),
+    w = options.corridor
+    ocp.set_state_bounds(e_n=(-w, w), e_psi=(-SPATIAL_HEADING_ERROR_MAX, SPATIAL_HEADING_ERROR_MAX),
+                         phi_b=(-phi_max, phi_max), v_rx=(options.v_min, math.inf),
                          sigma=(-math.tan(steer_max), math.tan(steer_max)))
-    ocp.set_control_bounds(omega_sigma=(-options.steer_rate_max, options.steer_rate_max),
-                           lambda_fs=(0.0, 0.0), lambda_rs=(0.0, 0.0))
+    ocp.set_control_bounds(**_slip_bounds(options, base))
+    h = sm.output_function
+    rows, lo, hi = tire_and_steer_rows(base, options)
+    zi = sm.x.index
+    names = list(base.state_names)
+
+    def x_path(z):
+        return ca.vertcat(*[0.0 if n in ("X", "Y") else z[zi("e_psi")] if n == "psi" else z[zi(n)] for n in names])
+
+    def physical(z, u, p):
+        o = h(x=z, u=u, p=p)
+        return ca.vertcat(rows(o, x_path(z), u, p), o["s_dot"])
+
+    ocp.add_path_constraint(physical, lo + [0.5 * options.v_min], hi + [math.inf], name="tire_and_steer")
+    if options.contact_limits:
+        c_rows, c_lo, c_hi = contact_limit_rows(base)
+        ocp.add_path_constraint(lambda z, u, p: c_rows(x_path(z), u, p), c_lo, c_hi, name="contact_limits")
+    ocp.fix_initial(t=0.0, tau=0.0)
+    ocp.periodic(*[n for n in sm.state_names if n not in ("t", "tau")])
+    ocp.set_mayer(lambda z0, zT, T: zT[zi("t")])
+    r, lam_ref = options.slip_regularization, float(P["lambda_sm"])
+    if r > 0:
+        iu = sm.u.index
+        ocp.set_lagrange(lambda z, u, p: r * ((u[iu("lambda_fs")] / lam_ref) ** 2
+                                              + (u[iu("lambda_rs")] / lam_ref) ** 2) / h(x=z, u=u, p=p)["tau_dot"])
+    md = augmented_model(base)
+    guess = topp_guess(md, tr, options.slip_margin, phi_max) if options.guess == "topp" \
+        else kinematic_guess(md, tr, v_g)
+    return ocp, sm, spatial_guess(sm, guess)
+
+
+def spatial_guess(sm: Model, guess: InitialGuess | OCPResult) -> InitialGuess:
+    """A time-domain lap guess of the augmented model (states ``... , tau``) as a guess of the spatial OCP.
+
+    Rows where ``tau`` does not increase are dropped (the spatial mesh is in ``tau``).
+    """
+    t, x, u = (np.asarray(a, dtype=float) for a in (guess.t, guess.x, guess.u))
+    n_base = sm.metadata["base_model"].nx
+    if x.shape[1] != n_base + 1:
+        raise ConfigError(f"spatial_guess: the guess has {x.shape[1]} states; accepted: {n_base + 1} "
+                          "(the augmented model's, tau last)")
+    if u.shape[0] == t.size - 1:
+        u = np.vstack([u, u[-1:]])
+    tau = x[:, -1]
+    keep = np.concatenate([[True], np.diff(np.maximum.accumulate(tau)) > 0]) & (tau >= np.maximum.accumulate(tau))
+    t, x, u, tau = t[keep], x[keep], u[keep], tau[keep]
+    z = from_cartesian(sm, x[:, :n_base], tau, t - t[0])
+    return InitialGuess(tau, z, u[:, :sm.nu], float(tau[-1] - tau[0]))
+
+
+def time_domain_lap(res: OCPResult, sm: Model, options: ManeuverOptions, name: str) -> OCPResult:
+    """The spatial lap ``res`` as an `OCPResult` of the augmented model (`maneuver_model`), in time.
+
+    Nodes at the times ``t(tau_k)``; the controls are those of the spatial
+    intervals (constant over ``[t_k, t_{k+1}]``, the same functions of
+    time), with ``nu = (tau_{k+1} - tau_k) / (t_{k+1} - t_k)``.  The path
+    function (for `OCPResult.verify`) holds the normal offset ``e_n``
+    (from the state ``tau``) and the physical constraints.  ``stats`` keeps
+    the spatial solve's statistics and ``formulation = "spatial"``.
+    """
+    md = maneuver_model(name, options)
+    xb, t = to_cartesian(sm, res.x)
+    tau = res.state("tau")
+    dt = np.diff(t)
+    nu = np.where(dt > 0, np.diff(tau) / np.where(dt > 0, dt, 1.0), 0.0)
+    return OCPResult(
+        status=res.status, message=res.message, solver=res.solver, transcription=res.transcription,
+        t=t, x=np.column_stack([xb, tau]), u=np.column_stack([res.u, nu]), final_time=float(t[-1] - t[0]),
+        cost=res.cost, iterations=res.iterations, wall_time_s=res.wall_time_s,
+        constraint_violation=res.constraint_violation, state_names=tuple(md.state_names),
+        control_names=tuple(md.control_names), p=res.p, stats=dict(res.stats, formulation="spatial"),
+        path_function=_lap_path_function(name, md, options),
+        x_scale=np.array([_LAP_X_SCALE.get(n, float(_lissajous(name).period) if n == "tau" else 1.0)
+                          for n in md.state_names]),
+    )
+
+
+def _lap_path_function(name: str, md: Model, options: ManeuverOptions) -> ca.Function:
+    """``(x, u, p) -> (values, lower, upper)``: ``e_n`` and the physical rows, on the augmented model."""
+    tr = _lissajous(name)
+    base = _lap_motorcycle(options)
+    x, u, p = ca.SX.sym("x", md.nx), ca.SX.sym("u", md.nu), ca.SX.sym("p", md.np)
     ix = md.x.index
-    gam = options.slip_margin * math.tan(float(P["lambda_gm"]))
-    m_g = float(P["m"]) * float(P["g"])
-    h = md.output_function
-    loop = load_loop_margin_function(md)
-
-    def cones(x, u, p):
-        lo, hi = lc.edges(x[ix("X")])
-        return ca.vertcat(x[ix("Y")] - lo, hi - x[ix("Y")])
-
-    ocp.add_path_constraint(cones, [0.0, 0.0], [math.inf, math.inf], name="cones")
-
-    def physical(x, u, p):
-        o = h(x=x, u=u, p=p)
-        return ca.vertcat(o["F_fz"] / m_g, o["F_rz"] / m_g, o["phi_s"], o["lambda_fgamma"], o["lambda_rgamma"],
-                          loop(x, u, p))
-
-    ocp.add_path_constraint(physical, [0.0, 0.0, -steer_max, -gam, -gam, options.load_loop_margin],
-                            [math.inf, math.inf, steer_max, gam, gam, math.inf], name="tire_and_steer")
-    ocp.fix_initial(X=0.0, Y=0.0, psi=0.0, phi_b=0.0, dphi_b=0.0, v_ry=0.0, sigma=0.0)
-    ocp.fix_final(X=lc.length, psi=0.0, phi_b=0.0, dphi_b=0.0, sigma=0.0)
-    ocp.set_mayer(lambda x0, xT, T: -x0[ix("v_rx")] / 10.0)  # entry speed in units of 10 m/s
-    return ocp, md, _lane_change_guess(md, lc, v_g)
+    Xd, Yd, tx, ty = _curve_sym(tr, x[ix("tau")])
+    e_n = -(x[ix("X")] - Xd) * ty + (x[ix("Y")] - Yd) * tx
+    rows, lo, hi = tire_and_steer_rows(base, options)
+    o = md.output_function(x=x, u=u, p=p)
+    vals = [e_n, rows(o, x[:base.nx], u[:base.nu], p)]
+    w = options.corridor
+    lo, hi = [-w] + lo, [w] + hi
+    if options.contact_limits:
+        c_rows, c_lo, c_hi = contact_limit_rows(base)
+        vals.append(c_rows(x[:base.nx], u[:base.nu], p))
+        lo, hi = lo + c_lo, hi + c_hi
+    return ca.Function("lap_path", [x, u, p], [ca.vertcat(*vals), ca.DM(lo), ca.DM(hi)])
 
 
 def verification_errors(res: OCPResult, model: Model) -> tuple[float, float]:
@@ -581,16 +640,20 @@ def run_maneuver(name: str, *, initial_guess: InitialGuess | OCPResult | None = 
     Returns
     -------
     OCPResult
-        Of the augmented model; ``result.verify(build_maneuver(name)[1])`` re-simulates it.
+        In time, of `maneuver_model` (the augmented motorcycle for the laps,
+        also when solved in the spatial formulation: `time_domain_lap`);
+        ``result.verify(maneuver_model(name))`` re-simulates it.
     """
     known = {f.name for f in fields(ManeuverOptions)}
     bad = sorted(set(options) - known)
     if bad:
         raise ConfigError(f"run_maneuver: unknown options {bad}; accepted: {sorted(known)}")
     opts = replace(ManeuverOptions(), **options)
-    ocp, md, guess = build_maneuver(name, opts)
+    ocp, model, guess = build_maneuver(name, opts)
+    spatial = name != "lane-change" and opts.formulation == "spatial"
+    md = maneuver_model(name, opts)
     if initial_guess is not None:
-        guess = initial_guess
+        guess = spatial_guess(model, initial_guess) if spatial else initial_guess
     solver_opts = {"max_iter": opts.max_iter}
     if opts.homotopy:
         track, _, _ = build_maneuver(name, opts, tracking_time=float(guess.final_time))
@@ -600,7 +663,8 @@ def run_maneuver(name: str, *, initial_guess: InitialGuess | OCPResult | None = 
     history, total = [], 0.0
     N = opts.N
     while True:
-        res = ocp.solve(opts.solver, solver_opts, initial_guess=guess)
+        raw = ocp.solve(opts.solver, solver_opts, initial_guess=guess)
+        res = time_domain_lap(raw, model, opts, name) if spatial else raw
         total += res.wall_time_s
         entry = {"N": N, "status": res.status.value, "final_time_s": res.final_time, "iterations": res.iterations,
                  "solve_time_s": res.wall_time_s, "verify_position_m": None, "verify_roll_deg": None}
@@ -613,7 +677,7 @@ def run_maneuver(name: str, *, initial_guess: InitialGuess | OCPResult | None = 
             break
         N *= 2
         ocp, _, _ = build_maneuver(name, replace(opts, N=N))
-        guess = res
+        guess = raw
     message = res.message
     if res.status is Status.INFEASIBLE:
         message = (f"{name}: no feasible motion found within a corridor of +-{opts.corridor:g} m, |phi_b| <= "

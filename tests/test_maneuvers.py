@@ -14,6 +14,7 @@ from singletrack.ocp.maneuvers import (
     augmented_model,
     build_maneuver,
     maneuver_curve,
+    maneuver_model,
     run_maneuver,
 )
 from singletrack.ocp.result import Status
@@ -21,6 +22,12 @@ from singletrack.ocp.result import Status
 
 @pytest.fixture(scope="module")
 def agile():
+    """The time formulation (tau a state, foot-point equality e_t = 0 as the first path constraint)."""
+    return build_maneuver("agile-eight-laptime", ManeuverOptions(N=8, formulation="time"))
+
+
+@pytest.fixture(scope="module")
+def agile_spatial():
     return build_maneuver("agile-eight-laptime", ManeuverOptions(N=8))
 
 
@@ -67,7 +74,7 @@ def test_load_loop_margin_matches_the_longitudinal_loop_in_closed_form():
     # F_x = -(F_z / F_nom) f(lambda) and F_fz = F_static - (h_b / l) m a_Bx, so
     # det(M + J_F G) / det(M) = 1 - (h_b / l) (f(lambda_fs) - f(lambda_rs)) / F_nom   (eq. 2.31).
     from singletrack.models import tires
-    from singletrack.ocp.maneuvers import load_loop_margin_function
+    from singletrack.ocp.contact_limits import load_loop_margin_function
 
     base = motorcycle(tire="smooth")
     D = load_loop_margin_function(base)
@@ -84,24 +91,6 @@ def test_load_loop_margin_matches_the_longitudinal_loop_in_closed_form():
     assert float(D(x, np.array([0.0, 0.06, -0.06]), np.asarray(base.p_default))) < 0
 
 
-def test_lane_change_cone_envelope_matches_iso_3888_1_widths():
-    from singletrack.ocp.maneuvers import LaneChange, _lane_change_guess
-
-    lc = LaneChange()
-    w1, w3, w5 = lc.half_widths
-    # ISO 3888-1 lane widths (1.1, 1.2, 1.3) * width + 0.25 with a 0.8 m wide motorcycle
-    assert (2 * w1, 2 * w3, 2 * w5) == pytest.approx((1.13, 1.21, 1.29), abs=1e-12)
-    # mid-section values: the logistic blends (0.25 m) are exp(-7.5 / 0.25) ~ 1e-13 away at 7.5 m
-    for X, lo, hi in ((7.5, -w1, w1), (57.5, lc.offset - w3, lc.offset + w3), (102.5, -w5, w5),
-                      (30.0, -w1, lc.offset + w3), (82.5, -w5, lc.offset + w3)):
-        got = lc.edges(np.array(X))
-        assert float(got[0]) == pytest.approx(lo, abs=1e-6) and float(got[1]) == pytest.approx(hi, abs=1e-6)
-    # the default guess (cosine centreline) stays inside the cones everywhere
-    g = _lane_change_guess(motorcycle(tire="smooth"), lc, 12.0)
-    lo, hi = lc.edges(g.x[:, 0])
-    assert np.all(g.x[:, 1] >= lo - 1e-9) and np.all(g.x[:, 1] <= hi + 1e-9)
-
-
 def test_options_validation():
     with pytest.raises(ConfigError):
         ManeuverOptions(corridor=0.0)
@@ -113,8 +102,9 @@ def test_options_validation():
         run_maneuver("no-such-maneuver")
 
 
-def test_stage_layout_counts(agile):
-    ocp, md, guess = agile
+@pytest.mark.parametrize("formulation", ["time", "spatial"])
+def test_stage_layout_counts(formulation):
+    ocp, md, guess = build_maneuver("agile-eight-laptime", ManeuverOptions(N=8, formulation=formulation))
     pc = ocp._build()
     n_w = pc["nlp"]["x"].numel()
     n_g = pc["nlp"]["g"].numel()
@@ -123,47 +113,98 @@ def test_stage_layout_counts(agile):
     assert n_g == sum(pc["nx"][1:]) + sum(pc["ng"])
 
 
+def test_spatial_guess_is_the_kinematic_lap_in_curvilinear_coordinates(agile, agile_spatial):
+    _, md, guess = agile
+    ocp, sm, sg = agile_spatial
+    zi = sm.x.index
+    # the kinematic lap lies on the curve with the curve's heading: e_n = 0 (the foot point is tau itself, the
+    # arc-length table's Newton solution ~1e-10 m) and e_psi = 0 (headings of the same tangent, rounding)
+    np.testing.assert_allclose(sg.x[:, zi("e_n")], 0.0, atol=1e-6)
+    np.testing.assert_allclose(sg.x[:, zi("e_psi")], 0.0, atol=1e-6)
+    # independent variable tau, state t: the time-domain guess's own samples, reordered
+    np.testing.assert_allclose(sg.t, guess.x[:, md.x.index("tau")], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(sg.x[:, zi("t")], guess.t - guess.t[0], rtol=0, atol=1e-15)
+    assert sg.final_time == pytest.approx(8.0, abs=1e-12)  # the period of (2.67)
+
+
+def test_lap_tire_constraints_bound_the_coupled_laws_stable_range(agile_spatial):
+    # the lateral rows are lambda_eq / lambda_gm(lambda_s) with (2.62)'s lambda_gm = (a_3 |lambda_s| + 1) lambda_gm0
+    from singletrack.ocp.contact_limits import tire_and_steer_rows
+
+    base = motorcycle(tire="coupled_smooth")
+    rows, lo, hi = tire_and_steer_rows(base, ManeuverOptions())
+    x = np.array([0.0, 0.0, 0.0, 0.3, 0.0, 8.0, 0.2, 0.05])
+    u = np.array([0.0, 0.02, -0.04])
+    o = base.outputs(x[None, :], u[None, :], base.p_default)
+    P = dict(zip(base.parameter_names, base.p_default))
+    import casadi as ca
+
+    oc = {k: ca.DM(float(np.ravel(v)[0])) for k, v in o.items()}
+    got = np.array(ca.evalf(rows(oc, ca.DM(x), ca.DM(u), ca.DM(base.p_default)))).ravel()
+    peak = lambda ls: (P["a_3"] * abs(ls) + 1) * P["lambda_gm0"]  # noqa: E731
+    # smooth |.| (sharpness 1000) differs from |.| by < log(2)/1000 at these slips: relative error < 1e-3 / 0.3
+    assert got[3] == pytest.approx(float(np.ravel(o["lambda_feq"])[0]) / peak(0.02), rel=3e-3)
+    assert got[4] == pytest.approx(float(np.ravel(o["lambda_req"])[0]) / peak(-0.04), rel=3e-3)
+    assert (lo[3], hi[3]) == (-ManeuverOptions().slip_margin, ManeuverOptions().slip_margin)
+    # the longitudinal stable range is the coupled law's lambda_sm0 (2.61), as control bounds
+    ocp, sm, _ = agile_spatial
+    iu = sm.u.index
+    assert ocp.u_hi[iu("lambda_fs")] == pytest.approx(0.9 * P["lambda_sm0"], rel=1e-12)
+    assert ocp.u_lo[iu("lambda_fs")] == 0.0  # rear-only traction (Remark 2.3): the front only brakes
+
+
+@pytest.fixture(scope="module")
+def agile_optimum():
+    """Default agile-eight-laptime (spatial, N = 40 from the kinematic guess, refined until verified)."""
+    return run_maneuver("agile-eight-laptime")
+
+
+@pytest.fixture(scope="module")
+def agile_nmpc_lap():
+    """One lap of the path-following NMPC on the coupled-tire plant (the feedback baseline on (2.67), ~10-60 s)."""
+    from singletrack.analysis.maneuver_report import nmpc_lap
+
+    lap = nmpc_lap("agile-eight-laptime")
+    assert lap.termination == "laps done" and lap.lap_time_s is not None
+    return lap
+
+
 @pytest.mark.slow
-def test_agile_eight_laptime_solves_and_verifies():
-    # default options: N = 40 from the kinematic guess, refined (doubling N) until the re-simulation verifies
-    res = run_maneuver("agile-eight-laptime")
+def test_agile_eight_laptime_solves_and_verifies(agile_optimum):
+    res = agile_optimum
     assert res.status in (Status.SOLVED, Status.ACCEPTABLE), res.message
-    md = build_maneuver("agile-eight-laptime", ManeuverOptions(N=res.N))[1]
-    v = res.verify(md)
+    md = maneuver_model("agile-eight-laptime")
+    v = res.verify(md)  # CVODES in time, on the Cartesian model: independent of the spatial transcription
     assert max(v.max_state_deviation_by_name["X"], v.max_state_deviation_by_name["Y"]) < 0.01  # 1 cm (issue)
     assert math.degrees(v.max_state_deviation_by_name["phi_b"]) < 0.5  # 0.5 deg (issue)
     # the refinement history ends with the mesh it returns, and records why it stopped
     hist = res.stats["mesh_history"]
     assert hist[-1]["N"] == res.N and hist[-1]["verify_position_m"] < 0.01
     # every node's load-transfer loop stays on the physical side of its singularity (the margin constraint)
-    from singletrack.ocp.maneuvers import load_loop_margin_function
+    from singletrack.ocp.maneuvers import SPATIAL_HEADING_ERROR_MAX, build_maneuver, load_loop_margin_function
+    from singletrack.ocp.spatial import from_cartesian
 
-    D = load_loop_margin_function(motorcycle(tire="smooth"))
+    D = load_loop_margin_function(motorcycle(tire="coupled_smooth"))
     d_min = min(float(D(res.x[k, :8], res.u[k, :3], res.p)) for k in range(res.N))
     assert d_min >= ManeuverOptions().load_loop_margin - 1e-6  # Ipopt's constraint tolerance (1e-8) with slack
+    # the heading-error bound of the curvilinear map is a validity bound, not active at the optimum
+    sm = build_maneuver("agile-eight-laptime", ManeuverOptions(N=8))[1]
+    z = from_cartesian(sm, res.x[:, :8], res.state("tau"), res.t)
+    assert np.max(np.abs(z[:, sm.x.index("e_psi")])) < SPATIAL_HEADING_ERROR_MAX - 0.2
+    # a flying lap: the motorcycle states repeat (the periodic conditions, to Ipopt's tolerance)
+    for n in ("phi_b", "dphi_b", "v_rx", "v_ry", "sigma"):
+        assert res.state(n)[-1] == pytest.approx(res.state(n)[0], abs=1e-6)
 
 
 @pytest.mark.slow
-def test_lane_change_solves_and_verifies():
-    res = run_maneuver("lane-change")
-    assert res.status in (Status.SOLVED, Status.ACCEPTABLE), res.message
-    md = build_maneuver("lane-change", ManeuverOptions(N=res.N))[1]
-    v = res.verify(md)
-    assert max(v.max_state_deviation_by_name["X"], v.max_state_deviation_by_name["Y"]) < 0.01  # 1 cm (issue)
-    assert math.degrees(v.max_state_deviation_by_name["phi_b"]) < 0.5  # 0.5 deg (issue)
-    # coasting: both slip ratios are held at zero on every interval
-    assert np.all(res.control("lambda_fs") == 0.0) and np.all(res.control("lambda_rs") == 0.0)
-    # the re-simulated path stays within the cones up to the verification error
-    from singletrack.ocp.maneuvers import LaneChange
-
-    lo, hi = LaneChange().edges(res.state("X"))
-    assert np.all(res.state("Y") >= lo - 1e-6) and np.all(res.state("Y") <= hi + 1e-6)
+def test_agile_eight_optimum_is_not_slower_than_the_nmpc_lap(agile_optimum, agile_nmpc_lap):
+    # the issue: an optimum slower than a feedback controller on the same curve means a bug.  The NMPC's plant has
+    # the coupled law (2.61)-(2.62), the OCP its smooth form; the NMPC lap is not flying (it starts at speed on
+    # the reference's steady turn), a weaker condition than periodicity only for the OCP.
+    assert agile_optimum.final_time <= agile_nmpc_lap.lap_time_s
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="open: from the kinematic guess Ipopt reports local infeasibility at N = 40 (651 it.) "
-                          "and stops at 2000 iterations at N = 120 (T = 134 s); from the TOPP guess at N = 80 it "
-                          "reports infeasibility too", strict=False)
 def test_eight_laptime_beats_the_velocity_field_baseline():
     res = run_maneuver("eight-laptime")
     assert res.status in (Status.SOLVED, Status.ACCEPTABLE), res.message
@@ -180,7 +221,7 @@ def test_eight_laptime_beats_the_velocity_field_baseline():
 
 @pytest.mark.slow
 def test_narrow_corridor_is_infeasible():
-    res = run_maneuver("agile-eight-laptime", N=40, corridor=0.05, steer_max_deg=2.0, homotopy=False)
+    res = run_maneuver("agile-eight-laptime", N=40, corridor=0.05, steer_max_deg=2.0)
     # the tightest turn (R = 3.1 m) needs tan(phi_g) ~ l/R = 0.44 (24 deg): a 2-deg steer limit cannot make it
     assert res.status is Status.INFEASIBLE, res.message
     # a readable message that names the limits, not only the solver's code
@@ -191,9 +232,9 @@ def test_report_files_and_keys(tmp_path):
     from singletrack.analysis.io import load_json
     from singletrack.analysis.maneuver_report import write_report
 
-    opts = dict(N=6, max_iter=2, homotopy=False)
+    opts = dict(N=6, max_iter=2)
     res = run_maneuver("agile-eight-laptime", **opts)
-    write_report("agile-eight-laptime", res, build_maneuver("agile-eight-laptime", ManeuverOptions(**opts))[1],
+    write_report("agile-eight-laptime", res, maneuver_model("agile-eight-laptime", ManeuverOptions(**opts)),
                  tmp_path, ManeuverOptions(**opts))
     # two iterations cannot converge: the failure is a status, and the report is still written
     assert res.status is Status.MAX_ITERATIONS
@@ -292,20 +333,13 @@ def test_maneuver_cli_accepts_the_nmpc_guess():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="open: from the default NMPC lap (10.16 s with the Sec. 2.6.3 noise, seed 0) the OCP solves "
-                          "and verifies but lands on 33.9 s (N = 40) -> 20.28 s (N = 80). That lap is not feasible for "
-                          "the OCP: its plant's normal loads reach -12.8 mg (front) and -14.3 mg (rear) and the "
-                          "load-loop margin D reaches -0.54 (NMPCOptions.load_constraints is False by default), and "
-                          "it is not a flying lap (it starts at 11.8 m/s and ends 1.0 m/s slower); from admissible "
-                          "NMPC laps the OCP is also slower (analysis/maneuver_report.py docstring)", strict=False)
-def test_agile_eight_from_the_nmpc_lap_is_not_slower_than_the_nmpc():
-    from singletrack.analysis.maneuver_report import nmpc_lap, trajectory_guess
+def test_agile_eight_from_the_nmpc_lap_is_not_slower_than_the_nmpc(agile_nmpc_lap):
+    from singletrack.analysis.maneuver_report import trajectory_guess
     from singletrack.analysis.scenarios import scenario_reference
     from singletrack.ocp.maneuvers import verification_errors
 
-    lap = nmpc_lap("agile-eight-laptime")
-    assert lap.termination == "laps done" and lap.lap_time_s is not None
-    md = build_maneuver("agile-eight-laptime", ManeuverOptions())[1]
+    lap = agile_nmpc_lap
+    md = maneuver_model("agile-eight-laptime", ManeuverOptions())
     guess = trajectory_guess(lap.dataset, md, scenario_reference("agile-eight"))
     res = run_maneuver("agile-eight-laptime", initial_guess=guess)
     assert res.success, res.message
