@@ -65,7 +65,7 @@ from pathlib import Path
 import numpy as np
 
 from singletrack.analysis.io import save_dataset, save_json
-from singletrack.analysis.plots import plot_timeseries, plot_xy
+from singletrack.analysis.plots import plot_timeseries
 from singletrack.errors import ConfigError
 from singletrack.models.core import Model
 from singletrack.ocp.maneuvers import MANEUVERS, ManeuverOptions, maneuver_curve, run_maneuver
@@ -375,54 +375,147 @@ def write_report(name: str, res: OCPResult, model: Model, out, options: Maneuver
     if options is not None:
         summary["options"] = {k: getattr(options, k) for k in options.__dataclass_fields__}
     try:
-        plot_xy(ds, out / "path.png", reference=_reference_xy(name), x="X", y="Y", title=f"{name}: T = {res.final_time:.3f} s ({res.status.value}); {btxt}")
+        corridor = options.corridor if options is not None else ManeuverOptions.corridor
+        _plot_path(res, model, name, corridor, out / "path.png",
+                   f"{name}: T = {res.final_time:.3f} s ({res.status.value})\n{btxt}")
         plot_timeseries(ds, ["v_rx", "phi_b", "sigma", "omega_sigma"], out / "states.png", title=name)
         tire_vars = [k for k in ("lambda_fs", "lambda_rs", "lambda_fgamma", "lambda_rgamma", "F_fy", "F_ry",
                                  "F_fz", "F_rz") if k in ds]
         plot_timeseries(ds, tire_vars, out / "tires.png", title=f"{name}: slips and tire forces")
-        _plot_friction(ds, model, out / "friction.png", f"{name}: tire force / friction limit; {btxt}")
+        _plot_friction(res, model, out / "friction.png", f"{name}: friction use\n{btxt}")
     except Exception as exc:  # a figure must not lose the solution already written
         summary["figure_error"] = repr(exc)
     save_json(summary, out / "result.json")
     return summary
 
 
-def _reference_xy(name: str):
-    """The maneuver's reference curve for the path figure: the closed curve, or the lane change's cone edges."""
-    if name != "lane-change":
-        return maneuver_curve(name)
-    from singletrack.ocp.lane_change import LaneChange
+def _edges_xy(name: str, corridor: float) -> list[np.ndarray]:
+    """Boundaries of the admissible region of the rear contact: the corridor edges, or the cone edges, (M, 2) each."""
+    if name == "lane-change":
+        from singletrack.ocp.lane_change import LaneChange
 
-    lc = LaneChange()
-    X = np.linspace(0.0, lc.length, 600)
-    lo, hi = lc.edges(X)
-    return np.vstack([np.column_stack([X, lo]), [[np.nan, np.nan]], np.column_stack([X, hi])])
+        lc = LaneChange()
+        X = np.linspace(0.0, lc.length, 600)
+        lo, hi = lc.edges(X)
+        return [np.column_stack([X, lo]), np.column_stack([X, hi])]
+    curve = maneuver_curve(name)
+    s = np.linspace(0.0, curve.length, 1200)
+    pos = np.asarray(curve.position(s)).reshape(-1, 2)
+    psi = np.asarray(curve.heading(s))
+    n = np.column_stack([-np.sin(psi), np.cos(psi)])
+    return [pos + corridor * n, pos - corridor * n]
 
 
-def _plot_friction(ds, model: Model, path: Path, title: str) -> None:
-    """Each tire's force magnitude over its peak (1 = the friction limit of the smooth law's peaks)."""
+def resimulated_path(res: OCPResult, model: Model, per_interval: int = 10) -> tuple[np.ndarray, np.ndarray]:
+    """Times (M,) and states (M, n_x) of each interval re-integrated from its node with its control (CVODES).
+
+    The same integration as `OCPResult.verify`, kept at ``per_interval``
+    points per interval: the motion the optimal controls produce between
+    the mesh nodes (what the path figure draws).
+    """
+    from singletrack.models.core import IntegratorOptions
+
+    ts, xs = [res.t[:1]], [res.x[:1]]
+    for k in range(res.N):
+        h = float(res.t[k + 1] - res.t[k])
+        if not h > 0:
+            continue
+        grid = np.linspace(0.0, h, per_interval + 1)
+        integ = model.integrator(grid, IntegratorOptions(method="cvodes", reltol=1e-8, abstol=1e-8))
+        try:
+            xk = np.array(integ(x0=res.x[k], p=np.concatenate([res.u[k], res.p]))["xf"]).T
+        except RuntimeError:
+            xk = np.full((per_interval, model.nx), np.nan)
+        ts.append(res.t[k] + grid[1:])
+        xs.append(xk)
+    return np.concatenate(ts), np.vstack(xs)
+
+
+def _plot_path(res: OCPResult, model: Model, name: str, corridor: float, path: Path, title: str) -> None:
+    """Plan view: admissible region, the re-simulated motion coloured by speed, the mesh nodes."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
+
+    _, xs = resimulated_path(res, model)
+    ix = model.x.index
+    X, Y, v = xs[:, ix("X")], xs[:, ix("Y")], xs[:, ix("v_rx")]
+    lane = name == "lane-change"
+    fig, ax = plt.subplots(figsize=(9, 3.6) if lane else (6.4, 7.2))
+    for j, e in enumerate(_edges_xy(name, corridor)):
+        label = ("cones" if lane else f"corridor +-{corridor:g} m") if j == 0 else None
+        ax.plot(e[:, 0], e[:, 1], color="0.45", lw=0.9, label=label)
+    if not lane:
+        c = maneuver_curve(name)
+        ref = np.asarray(c.position(np.linspace(0.0, c.length, 800))).reshape(-1, 2)
+        ax.plot(ref[:, 0], ref[:, 1], "k--", lw=0.7, label="reference curve")
+    pts = np.column_stack([X, Y])
+    lines = LineCollection(np.stack([pts[:-1], pts[1:]], axis=1), cmap="viridis", linewidths=2.0)
+    lines.set_array(0.5 * (v[:-1] + v[1:]))
+    ax.add_collection(lines)
+    fig.colorbar(lines, ax=ax, label="v_rx [m/s]", shrink=0.8)
+    ax.plot(res.state("X"), res.state("Y"), "o", ms=2.5, color="tab:red", label=f"mesh nodes (N = {res.N})")
+    ax.plot(res.state("X")[0], res.state("Y")[0], "s", ms=6, color="tab:orange", label="start")
+    ax.set_xlabel("X [m]")
+    ax.set_ylabel("Y [m]")
+    ax.set_aspect("auto" if lane else "equal")
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=7, loc="best", framealpha=0.7)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _plot_friction(res: OCPResult, model: Model, path: Path, title: str) -> None:
+    """Each contact's use of its friction ellipse at the mesh nodes (1 = the limit).
+
+    Solid: the constrained quantity of `singletrack.ocp.contact_limits`,
+    ``sqrt((F_x / mu_x)^2 + ((F_y + R) / mu_y)^2) / F_z^dyn`` (slip-law force
+    plus the yaw reaction of (2.5), dynamic load).  Dotted: the slip-law
+    force alone over the (2.31) load.
+    """
     import matplotlib
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    P = dict(zip(model.parameter_names, np.asarray(model.p_default, float)))
-    mu_x = P["k_lambda"] * P["lambda_sm"] / P["F_z_nominal"]
-    mu_y = P["k_gamma"] * math.tan(P["lambda_gm"]) / P["F_z_nominal"]
-    t = ds["control_time"].values
-    fig, ax = plt.subplots(figsize=(7, 3.2))
-    for w in ("f", "r"):
-        fz = np.maximum(ds[f"F_{w}z"].values, 1e-9)
-        ratio = np.hypot(ds[f"F_{w}x"].values / (mu_x * fz), ds[f"F_{w}y"].values / (mu_y * fz))
-        ax.step(t, ratio, where="post", label={"f": "front", "r": "rear"}[w])
-    ax.axhline(1.0, color="k", ls="--", lw=0.8, label="friction limit")
+    from singletrack.ocp.contact_limits import contact_forces_function, tire_peaks
+
+    base = _base_motorcycle(model)
+    mu_x, mu_y = tire_peaks(base)
+    contact = contact_forces_function(base)
+    xb, ub = res.x[:-1, :base.nx], res.u[:, :base.nu]
+    c = {k: np.array(v).ravel() for k, v in contact.map(res.N)(x=xb.T, u=ub.T, p=res.p).items()}
+    o = {k: np.asarray(v) for k, v in model.outputs(res.x[:-1], res.u, res.p).items()}
+    t = res.t[:-1]
+    fig, ax = plt.subplots(figsize=(7.5, 4.0))
+    for w, R, color in (("f", c["R_f"], "tab:blue"), ("r", c["R_r"], "tab:orange")):
+        fz_dyn = np.maximum(c[f"F_{w}z_dyn"], 1e-9)
+        total = np.hypot(o[f"F_{w}x"] / mu_x, (o[f"F_{w}y"] + R) / mu_y) / fz_dyn
+        slip = np.hypot(o[f"F_{w}x"] / mu_x, o[f"F_{w}y"] / mu_y) / np.maximum(o[f"F_{w}z"], 1e-9)
+        label = {"f": "front", "r": "rear"}[w]
+        ax.step(t, total, where="post", color=color, label=f"{label}: tire + yaw reaction, dynamic load")
+        ax.step(t, slip, where="post", color=color, ls=":", lw=0.9, label=f"{label}: slip law, (2.31) load")
+    ax.axhline(1.0, color="k", ls="--", lw=0.8, label="friction ellipse")
     ax.set_xlabel("t [s]")
-    ax.set_ylabel("|(F_x/F_x,max, F_y/F_y,max)|")
+    ax.set_ylabel("friction use [1]")
     ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7, ncol=3, loc="upper center", bbox_to_anchor=(0.5, -0.18))
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def _base_motorcycle(model: Model) -> Model:
+    """The 8-state motorcycle behind a maneuver model (the laps' augmented model adds tau and nu)."""
+    if model.nx == 8:
+        return model
+    from singletrack.models.ch2_motorcycle import motorcycle
+
+    return motorcycle(options=model.metadata["options"])
 
 
 def add_maneuver_arguments(parser) -> None:
