@@ -20,39 +20,11 @@ the plant's states and applied controls at the control instants, the path
 parameter ``tau`` the projection of the rear contact on the curve (the
 OCP's ``e_t = 0``) and ``nu = dtau/dt``.
 
-Measured on agile-eight-laptime (Ipopt, Radau 3, refinement from N = 40):
-
-* default NMPC (``NMPCOptions()``, noise Sec. 2.6.3 seed 0, stop 0.25 past
-  one lap): lap 10.16 s, also with ``laps=2``.  bench/results/nmpc_path.json's
-  9.78 s (same set-up) was written at commit 3c3e638, before the NMPC's
-  structured/compiled QP data (f888827, f1496a0).  The lap is
-  not admissible for the OCP: ``NMPCOptions.load_constraints`` is False, and
-  the plant's normal loads reach -12.8 m g (front) and -14.3 m g (rear),
-  ``D`` -0.54 (0.98 s of the lap with a negative load, 0.78 s with
-  ``D < 0.25``); on the OCP's own model (Table 2.1 tires) the guess has
-  ``D`` down to -1.14.  From it: N = 40 33.94 s (718 it.), N = 80 20.28 s
-  (145 it.), verified (1.5e-4 m, 0.033 deg).
-* NMPC with slip limits 0.03 (``--nmpc-slip-max 0.03``): lap 11.14 s,
-  loads >= 0.16 m g, ``D >= 0.64``; its samples meet every path constraint
-  of the OCP (corridor, loads, steer, slip, ``D >= 0.25``).  From it:
-  N = 40 33.83 s (176 it.), N = 80 15.13 s (164 it.), verified (1.4e-4 m,
-  0.038 deg); N = 80 directly 15.53 s (255 it.); N = 160 directly: local
-  infeasibility after 1819 it.
-* the same slip-limited NMPC on the OCP's own model as the plant
-  (``motorcycle(MotorcycleOptions(tire="smooth", sharpness=1000))``): lap
-  10.84 s, loads >= 0.056 m g, ``D >= 0.39``, corridor |e_n| <= 0.29 m: a
-  trajectory of the OCP's equations meeting every path constraint.  From it,
-  N = 80 directly: 18.28 s (281 it.), verified.
-
-So the OCP optimum is not bounded by the guess's lap time, even from an
-admissible trajectory of its own model.  What that guess does violate is
-the flying-lap (periodic) condition: the NMPC's first lap starts at the
-reference speed on its steady turn (`scenario_initial_state`, 11.8 m/s) and
-ends 3.0 m/s slower with 0.22 rad more roll (1.0 m/s for the default NMPC),
-so the NMPC lap times are standing-start-at-speed laps, not flying laps;
-and its controls change every 20 ms, the OCP's every T/N (0.135 s at N = 80).
-Open: whether a given-start OCP (the issue's alternative to periodic
-conditions) from the same guess keeps the guess's lap time.
+The guess is mapped onto the spatial OCP by `singletrack.ocp.maneuvers.spatial_guess`
+(curvilinear coordinates at the projected ``tau``).  The NMPC lap starts
+at the reference speed on its steady turn (`scenario_initial_state`) and is
+not a flying lap; it need not meet the OCP's constraints either (the NMPC
+has no contact limits).  Measured numbers: docs/reproduction.md (OCP layer).
 """
 
 from __future__ import annotations

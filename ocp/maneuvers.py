@@ -49,9 +49,11 @@ variable, free final time, ``tau`` a ninth state with rate ``nu`` a fourth
 control and the foot-point equality ``e_t = (r - P(tau)) . t(tau) = 0``) is
 kept for comparison.  It finds poor local optima: on agile-eight-laptime
 15.8-31.5 s from the kinematic guess (Table 2.1's law), and from the spatial
-optimum (7.72 s) it moves away to 29.55 s (N = 40, 952 iterations) and stops
-at the iteration limit at N = 80.  The spatial formulation reaches 7.72 s
-from the kinematic guess in 66 iterations (N = 40, 2.7 s).
+optimum without contact limits (7.72 s) it moves away to 29.55 s (N = 40,
+952 iterations) and stops at the iteration limit at N = 80.  The spatial
+formulation reached that 7.72 s from the kinematic guess in 66 iterations
+(N = 40, 2.7 s); with the contact limits it reaches 7.730 s in 132
+iterations (10.6 s), the same lap as from the NMPC's (to 2e-6).
 
 Why the loop margin
 -------------------

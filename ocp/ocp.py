@@ -6,7 +6,8 @@ held constant on each interval)::
     min  phi(x(0), x(T), T) + int_0^T L(x, u, p) dt
     s.t. xdot = f(x, u, p)                                  (the Model)
          x_lo <= x <= x_hi,  u_lo <= u <= u_hi              (Model bounds, overridable)
-         g_lo <= g(x, u, p) <= g_hi   at every node and collocation point
+         g_lo <= g(x, u, p) <= g_hi   at every node and collocation point, and the rows
+                                    that depend on u also at each interval's end with its u
          b_lo <= b(x(0), x(T), T) <= b_hi                   (boundary, periodic)
          T_lo <= T <= T_hi                                  (free final time)
 
@@ -45,13 +46,34 @@ __all__ = ["OCP", "InitialGuess", "SOLVERS", "solver_available"]
 
 SolverName = Literal["ipopt", "fatrop", "sqpmethod"]
 SOLVERS = ("ipopt", "fatrop", "sqpmethod")
-# FATROP silently ignores option names it does not know; these are the ones of its IP algorithm (fatrop 0.0.x)
-_FATROP_OPTIONS = frozenset({
-    "tol", "acceptable_tol", "acceptable_iter", "max_iter", "print_level", "mu_init", "kappa_eps",
-    "bound_push", "bound_frac", "warm_start_init_point", "warm_start_mult_bound_push", "accept_every_trial_step",
-    "iterative_refinement", "linsol_iterative_refinement", "linsol_perturbed_mode", "lammax", "kappa_sigma",
-    "theta_min", "recalc_y", "recalc_y_feas_tol", "max_watchdog_steps", "delta_c_stripe", "kappa_d",
-})
+# FATROP's return flags (fatrop::IpSolverReturnFlag, CasADi stats["fatrop"]["return_flag"]) -> Status
+_FATROP_FLAGS = {
+    0: ("Success", Status.SOLVED), 1: ("MaxIterExceeded", Status.MAX_ITERATIONS),
+    2: ("StopAtTinyStep", Status.SOLVER_ERROR), 3: ("StopAtAcceptablePoint", Status.ACCEPTABLE),
+    4: ("LocalInfeasibility", Status.INFEASIBLE), 5: ("FeasiblePointFound", Status.SOLVER_ERROR),
+    6: ("DivergingIterates", Status.SOLVER_ERROR), 7: ("ErrorInStepComputation", Status.SOLVER_ERROR),
+    8: ("InvalidOption", Status.SOLVER_ERROR), 9: ("InternalError", Status.SOLVER_ERROR),
+}
+
+
+def _fatrop_option_error(options: Mapping) -> str | None:
+    """Why FATROP rejects ``options`` (None if it takes them).
+
+    The set of FATROP options depends on the FATROP version CasADi links
+    (CasADi 3.8 ships the 1.x rewrite, which dropped e.g. ``kappa_d`` and
+    ``warm_start_init_point`` and added ``tiny_step_tol``); CasADi only
+    checks the names when the solver runs, so they are tried on a 2-variable
+    NLP (milliseconds) before the OCP's solver is built.
+    """
+    x = ca.MX.sym("x", 2)
+    probe = ca.nlpsol("fatrop_option_probe", "fatrop", {"x": x, "f": ca.sumsqr(x), "g": x[0] + x[1]},
+                      {"fatrop": {**dict(options), "print_level": 0, "max_iter": 1}, "print_time": False})
+    try:
+        probe(x0=[1.0, 1.0], lbg=-1.0, ubg=1.0)
+    except RuntimeError as exc:
+        lines = [ln for ln in str(exc).strip().splitlines() if ln.strip()]
+        return lines[-1] if lines else repr(exc)
+    return None
 
 
 def solver_available(solver: str, qpsol: str | None = None) -> bool:
@@ -343,6 +365,7 @@ class OCP:
 
         cost = 0
         stage_g = [[] for _ in range(N + 1)]  # (expr, lo, hi) lists per stage, gap first
+        u_rows = [self._control_rows(c) for c in self._path]
 
         def add(k, expr, lo, hi):
             stage_g[k].append((expr, np.asarray(lo, float).reshape(-1), np.asarray(hi, float).reshape(-1)))
@@ -364,9 +387,14 @@ class OCP:
             pts = scheme.points(Xs[k], Zs[k])
             if k == N - 1:  # the last node belongs to the last interval (its control holds there)
                 pts = ca.horzcat(pts, x_end)
-            for c in self._path:
+            for c, rows_u in zip(self._path, u_rows):
                 for j in range(pts.size2()):
                     add(k, c.fun(pts[:, j], Us[k], P) / ca.DM(c.scale), c.lower / c.scale, c.upper / c.scale)
+                if k < N - 1 and rows_u.size:
+                    # the interval's end with the interval's own control: node k+1 carries the rows with u_{k+1};
+                    # only the rows that depend on u are repeated (state-only rows would be duplicates, LICQ)
+                    val = c.fun(x_end, Us[k], P)[rows_u.tolist()]
+                    add(k, val / ca.DM(c.scale[rows_u]), (c.lower / c.scale)[rows_u], (c.upper / c.scale)[rows_u])
             cost = cost + quad
         x0_ref = Cs[N] if nc else Xs[0]
         for c in self._boundary:
@@ -392,6 +420,12 @@ class OCP:
         pieces["layout"] = hashlib.sha1(repr((self.N, self.transcription, nx_list, nu_list, ng_list,
                                               md.name)).encode()).hexdigest()[:16]
         return pieces
+
+    def _control_rows(self, c: _Constraint) -> np.ndarray:
+        """Indices of the rows of path constraint ``c`` that depend (structurally) on the controls."""
+        x, u, p = ca.SX.sym("x", self.model.nx), ca.SX.sym("u", self.model.nu), ca.SX.sym("p", self.model.np)
+        jac = ca.jacobian(c.fun(x, u, p), u)
+        return np.unique(np.array(jac.sparsity().get_triplet()[0], dtype=int))
 
     def _guess_vector(self, pc, guess) -> np.ndarray:
         """Physical initial guess of the NLP variables, shape (n_w,)."""
@@ -446,7 +480,9 @@ class OCP:
         solver : {"ipopt", "fatrop", "sqpmethod"}
         options : mapping, optional
             Plugin options: Ipopt options (``max_iter``, ``tol``, ...) for
-            "ipopt", FATROP options for "fatrop", CasADi ``sqpmethod``
+            "ipopt", FATROP options for "fatrop" (the names of the FATROP
+            version CasADi links, e.g. ``tol``, ``max_iter``, ``mu_init``,
+            ``tiny_step_tol`` for FATROP 1.x in CasADi 3.8), CasADi ``sqpmethod``
             options (``qpsol``, ``qpsol_options``, ``max_iter``, ...) for
             "sqpmethod".  Unknown options raise `ConfigError`.
         initial_guess : InitialGuess or OCPResult, optional
@@ -462,6 +498,11 @@ class OCP:
         -------
         OCPResult
             Never raises on a failed solve; the status says what happened.
+            ``stats`` holds the solver's scalar statistics (CasADi's
+            ``t_wall_nlp_*``/``t_proc_nlp_*`` function-evaluation times, s),
+            ``t_proc_solve`` (CPU time of the solve, s) and, for FATROP,
+            its own timers and counters as ``"fatrop.<name>"``
+            (``fatrop.compute_sd_time``: the Riccati linear algebra, s).
         """
         if solver not in SOLVERS:
             raise ConfigError(f"solve: solver = {solver!r}; accepted: {', '.join(map(repr, SOLVERS))}")
@@ -489,9 +530,9 @@ class OCP:
             ipopt.update(options)
             opts = {"ipopt": ipopt, "print_time": False, "expand": expand}
         elif solver == "fatrop":
-            bad = sorted(set(options) - _FATROP_OPTIONS)
-            if bad:
-                raise ConfigError(f"solve: unknown fatrop options {bad}; accepted: {sorted(_FATROP_OPTIONS)}")
+            why = _fatrop_option_error(options)
+            if why is not None:
+                raise ConfigError(f"solve: fatrop rejected an option in {sorted(options)}: {why}")
             fat = {"print_level": 5 if verbose else 0}
             fat.update(options)
             opts = {"fatrop": fat, "structure_detection": "manual", "N": self.N, "nx": pc["nx"], "nu": pc["nu"],
@@ -520,14 +561,15 @@ class OCP:
         args = dict(x0=w0, lbx=pc["lbw"], ubx=pc["ubw"], lbg=lbg, ubg=ubg)
         if lam_x0 is not None and warm_start:
             args.update(lam_x0=np.asarray(lam_x0) * wscale, lam_g0=lam_g0)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         try:
             sol = S(**args)
             err = None
         except RuntimeError as exc:
             sol, err = None, str(exc).strip().splitlines()[-1] if str(exc).strip() else repr(exc)
         wall = time.perf_counter() - t0
-        stats = S.stats()
+        stats = dict(S.stats())
+        stats["t_proc_solve"] = time.process_time() - c0  # CPU s of this process: robust on a shared machine
         if stats.get("return_status") == "Invalid_Option":
             raise ConfigError(f"solve: Ipopt rejected an option in {sorted(options)}")
         if sol is None:
@@ -535,6 +577,9 @@ class OCP:
         wt = np.array(sol["x"]).ravel()
         viol = self._violation(pc, wt, np.array(sol["g"]).ravel())
         status, msg = status_from_stats(solver, stats, viol, feasibility_tol)
+        flag = stats.get("fatrop", {}).get("return_flag") if solver == "fatrop" else None
+        if flag in _FATROP_FLAGS:  # CasADi's "return_status" is a bare number for FATROP
+            msg, status = _FATROP_FLAGS[flag]
         if status.success and viol > max(feasibility_tol, 1e-4):
             status, msg = Status.SOLVER_ERROR, f"{msg} (but constraint violation {viol:.3g})"
         return self._result(pc, wt, float(sol["f"]), status, msg, solver, stats, wall, viol,
@@ -572,6 +617,10 @@ class OCP:
                 U.append(w[i:i + nu])
                 i += nu + pc["nz"]
         keep = {k: v for k, v in stats.items() if isinstance(v, (int, float, str, bool))}
+        # FATROP's own timers and counters (stats["fatrop"]: compute_sd_time, eval_hess_time, ...) as "fatrop.<key>"
+        for k, v in stats.items():
+            if isinstance(v, dict):
+                keep.update({f"{k}.{kk}": vv for kk, vv in v.items() if isinstance(vv, (int, float, str, bool))})
         iters = int(stats.get("iter_count", stats.get("iterations", {}).get("iter", [0])[-1]
                                if isinstance(stats.get("iterations"), dict) and stats["iterations"].get("iter")
                                else 0))

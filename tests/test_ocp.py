@@ -212,6 +212,48 @@ def test_fatrop_matches_ipopt(tr):
     assert b.final_time == pytest.approx(a.final_time, rel=1e-7)  # same NLP, both to tol 1e-10
 
 
+def periodic_min_time_di(N: int, tr: TranscriptionOptions) -> OCP:
+    """q: 0 -> 1 with |v| <= 1 and v(T) = v(0), min T: the optimum is v = 1 throughout, T = 1 s."""
+    ocp = OCP(double_integrator(), N, final_time=None, final_time_bounds=(0.1, 10.0), final_time_guess=2.0,
+              transcription=tr)
+    ocp.set_state_bounds(v=(-1.0, 1.0))
+    ocp.fix_initial(q=0.0)
+    ocp.fix_final(q=1.0)
+    ocp.periodic("v")
+    ocp.minimize_final_time()
+    return ocp
+
+
+@pytest.mark.skipif(not solver_available("fatrop"), reason="this CasADi build has no fatrop plugin")
+@pytest.mark.parametrize("tr", [RADAU, MS_RK4], ids=lambda t: t.label)
+def test_fatrop_periodic_free_time_structure(tr):
+    # the free-time copies T_k and the periodic copies c_k of x(0) are stage states: FATROP's manual
+    # structure (N stages) is accepted and it reaches Ipopt's optimum
+    a = periodic_min_time_di(20, tr).solve("ipopt", {"tol": 1e-10})
+    b = periodic_min_time_di(20, tr).solve("fatrop", {"tol": 1e-10})
+    assert a.status is Status.SOLVED and b.status is Status.SOLVED, (a.message, b.message)
+    assert b.stats["N"] == 20  # FATROP ran on our 20 stages, not a fallback to one dense stage
+    # both relax v <= 1 by bound_relax_factor 1e-8, so T = 1/(1 + 1e-8): 1e-7 is 10x that relaxation
+    assert a.final_time == pytest.approx(1.0, rel=1e-7)
+    # same NLP, same optimum: the issue's acceptance (1e-6 relative) with margin; both stop at tol 1e-10
+    assert b.final_time == pytest.approx(a.final_time, rel=1e-9)
+    np.testing.assert_allclose(b.x[:, 1], 1.0, atol=1e-6)  # v = 1 at every node (bound-relaxation level)
+
+
+@pytest.mark.skipif(not solver_available("fatrop"), reason="this CasADi build has no fatrop plugin")
+def test_fatrop_status_and_options():
+    res = min_time_di(1.0, 30, RADAU).solve("fatrop", {"max_iter": 2})
+    assert res.status is Status.MAX_ITERATIONS and res.message == "MaxIterExceeded"
+    # options are checked against the FATROP CasADi links: a misspelt one names itself in the error
+    with pytest.raises(ConfigError, match="max_iters"):
+        min_time_di(1.0, 10, RADAU).solve("fatrop", {"max_iters": 5})
+    # an option FATROP does take passes (mu_init exists in FATROP 0.x and 1.x)
+    ok = min_time_di(1.3, 30, RADAU).solve("fatrop", {"mu_init": 0.1, "tol": 1e-10})
+    assert ok.status is Status.SOLVED
+    assert ok.final_time == pytest.approx(2.0 * math.sqrt(1.3), rel=1e-6)  # bang-bang optimum, cf. above
+    assert ok.stats["fatrop.compute_sd_time"] > 0.0  # FATROP's own timers reach OCPResult.stats
+
+
 @pytest.mark.skipif(not solver_available("sqpmethod", "qpoases"), reason="no qpoases conic in this CasADi build")
 def test_sqpmethod_lq_one_newton_step():
     a = lq_ocp(MS_RK4, 20).solve("ipopt", {"tol": 1e-12})
