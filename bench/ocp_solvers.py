@@ -79,7 +79,7 @@ _FUN_KEYS = ("t_wall_nlp_f", "t_wall_nlp_g", "t_wall_nlp_grad_f", "t_wall_nlp_ja
 
 
 def cartpole() -> Model:
-    """Cart-pole, states (p, theta, dp, dtheta) in m, rad, m/s, rad/s, control F in N (cart 1 kg, pole 0.1 kg, 0.5 m)."""
+    """Cart-pole: states (p, theta, dp, dtheta) in m, rad, m/s, rad/s; control F, N (cart 1 kg, pole 0.1 kg, 0.5 m)."""
     x, F = ca.SX.sym("x", 4), ca.SX.sym("F")
     mc, mp, ll, g = 1.0, 0.1, 0.5, 9.81
     th, dth = x[1], x[3]
