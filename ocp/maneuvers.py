@@ -310,6 +310,17 @@ def _curve_sym(tr: paths.LissajousTrajectory, tau):
     return X, Y, dX / n, dY / n
 
 
+def _foot_offsets(tr: paths.LissajousTrajectory, md: Model, x):
+    """``(e_t, e_n)``: the rear contact's offsets from ``P(tau)`` along the tangent and the left normal, m.
+
+    ``x`` holds the augmented model's states (``X, Y, tau`` by name).
+    """
+    ix = md.x.index
+    Xd, Yd, tx, ty = _curve_sym(tr, x[ix("tau")])
+    dx, dy = x[ix("X")] - Xd, x[ix("Y")] - Yd
+    return ca.vertcat(dx * tx + dy * ty, -dx * ty + dy * tx)
+
+
 def kinematic_guess(model: Model, tr: paths.LissajousTrajectory, v: float, n: int = 400) -> InitialGuess:
     """Constant-speed lap along the curve with steady-turn roll and steer (augmented model)."""
     L = tr.path().length
@@ -426,7 +437,7 @@ def build_maneuver(name: str, options: ManeuverOptions | None = None, *, trackin
     base = _lap_motorcycle(options)
     md = augmented_model(base)
     P = dict(zip(md.parameter_names, md.p_default))
-    ix, iu = md.x.index, md.u.index
+    iu = md.u.index
     tau_end = float(tr.period)
     path_len = tr.path().length
     v_g = options.v_guess or _v_guess(tr, md)
@@ -442,9 +453,7 @@ def build_maneuver(name: str, options: ManeuverOptions | None = None, *, trackin
     w = options.corridor
 
     def geometric(x, u, p):
-        Xd, Yd, tx, ty = _curve_sym(tr, x[ix("tau")])
-        dx, dy = x[ix("X")] - Xd, x[ix("Y")] - Yd
-        return ca.vertcat(dx * tx + dy * ty, -dx * ty + dy * tx)
+        return _foot_offsets(tr, md, x)
 
     ocp.add_path_constraint(geometric, [0.0, -w], [0.0, w], name="corridor")
     h = md.output_function
@@ -590,9 +599,7 @@ def _lap_path_function(name: str, md: Model, options: ManeuverOptions) -> ca.Fun
     tr = _lissajous(name)
     base = _lap_motorcycle(options)
     x, u, p = ca.SX.sym("x", md.nx), ca.SX.sym("u", md.nu), ca.SX.sym("p", md.np)
-    ix = md.x.index
-    Xd, Yd, tx, ty = _curve_sym(tr, x[ix("tau")])
-    e_n = -(x[ix("X")] - Xd) * ty + (x[ix("Y")] - Yd) * tx
+    e_n = _foot_offsets(tr, md, x)[1]
     rows, lo, hi = tire_and_steer_rows(base, options)
     o = md.output_function(x=x, u=u, p=p)
     vals = [e_n, rows(o, x[:base.nx], u[:base.nu], p)]
