@@ -4,8 +4,10 @@ The maneuver is the default (spatial) formulation: ``tau`` the independent
 variable, the lap time the state ``t(tau_end)``.  A reference optimum is
 computed first (`run_maneuver` with mesh refinement).  For each N, every
 solver starts from that reference, interpolated onto its mesh (the same
-primal start for all), and each solve's wall time is capped (Ipopt
-``max_wall_time``; FATROP by ``max_iter``):
+primal start for all).  Every solve (NLP construction + solve) runs in a
+forked child process killed after ``CHILD_TIMEOUT_S`` (FATROP 1.1.8's
+restoration can hang, ignoring ``max_iter``; at N = 400 the construction
+of the expanded NLP's Hessian took more than 15 min and 14.6 GB):
 
 * ``OCP`` (Radau-3, stage-wise layout) + Ipopt,
 * ``OCP`` (same NLP) + FATROP (structure detection "manual"),
@@ -17,14 +19,22 @@ Reported per N: solve time, iterations, lap time, status; ratios
 ``ipopt/fatrop`` time and ``opti/ours`` time, and the relative lap-time
 difference of FATROP against Ipopt (the "same optimum" check).
 
-Usage: ``python bench/ocp.py [N ...]`` (default 50 100 200 400); writes bench/results/ocp.json.
+The maneuver's ``slip_regularization`` (``--slip-regularization R``,
+default 0.01) removes the flat direction of the front/rear slip split
+during braking that kept both solvers from converging at N >= 50 with R = 0
+(bench/ocp_solvers.py's finding on the tracking problem, measured here too).
+
+Usage: ``python bench/ocp.py [--slip-regularization R] [N ...]`` (default 50 100 200 400);
+writes bench/results/ocp.json after every row.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import multiprocessing as mp
 import os
+import queue
 import sys
 import time
 from pathlib import Path
@@ -36,14 +46,15 @@ from singletrack.ocp.maneuvers import ManeuverOptions, build_maneuver, run_maneu
 from singletrack.ocp.ocp import InitialGuess, solver_available
 
 NAME = "agile-eight-laptime"
-WALL_CAP_S = 90.0  # per Ipopt solve: keeps the whole bench under ~20 min on 2 cores
-OPTI_WALL_CAP_S = 60.0  # the naive baseline rarely converges; its time per iteration is what we compare
-FATROP_MAX_ITER = 100  # FATROP has no wall-time option; 100 iterations measure its time per iteration
+WALL_CAP_S = 300.0  # per Ipopt solve (Ipopt's max_wall_time)
+OPTI_WALL_CAP_S = 120.0  # the naive baseline; its time per iteration is what we compare where it does not converge
+FATROP_MAX_ITER = 1000  # FATROP has no wall-time option; the child timeout bounds it
+CHILD_TIMEOUT_S = 480.0  # per solve, NLP construction included
 
 
-def naive_opti(N: int, guess: InitialGuess, max_iter: int) -> dict:
+def naive_opti(N: int, guess: InitialGuess, max_iter: int, reg: float) -> dict:
     """Same spatial problem as a straightforward Opti multiple-shooting RK4 transcription (no scaling, no ordering)."""
-    ocp, sm, _ = build_maneuver(NAME, ManeuverOptions(N=N, transcription="multiple-shooting"))
+    ocp, sm, _ = build_maneuver(NAME, ManeuverOptions(N=N, transcription="multiple-shooting", slip_regularization=reg))
     opti = ca.Opti()
     Z = opti.variable(sm.nx, N + 1)
     U = opti.variable(sm.nu, N)
@@ -69,7 +80,10 @@ def naive_opti(N: int, guess: InitialGuess, max_iter: int) -> dict:
     it_, itau = sm.x.index("t"), sm.x.index("tau")
     opti.subject_to(Z[it_, 0] == 0)
     opti.subject_to(Z[itau, 0] == 0)
-    opti.minimize(Z[it_, N])
+    cost = Z[it_, N]
+    if ocp._lagrange is not None:  # the slip regularization, by the rectangle rule on the naive mesh
+        cost = cost + sum(h * ocp._lagrange(Z[:, k], U[:, k], p) for k in range(N))
+    opti.minimize(cost)
     zg, _ = guess.at(np.linspace(0, 1, N + 1))
     _, ug = guess.at((np.arange(N) + 0.5) / N)
     opti.set_initial(Z, zg.T)
@@ -90,31 +104,56 @@ def naive_opti(N: int, guess: InitialGuess, max_iter: int) -> dict:
             "time_per_iteration_s": wall / max(it, 1)}
 
 
-def ours(N: int, solver: str, guess: InitialGuess, max_iter: int) -> dict:
-    opts = ManeuverOptions(N=N, solver=solver)
+def ours(N: int, solver: str, guess: InitialGuess, max_iter: int, reg: float) -> dict:
+    opts = ManeuverOptions(N=N, solver=solver, slip_regularization=reg)
     ocp, sm, _ = build_maneuver(NAME, opts)
     sopts = {"max_iter": max_iter, "max_wall_time": WALL_CAP_S} if solver == "ipopt" else {"max_iter": FATROP_MAX_ITER}
     res = ocp.solve(solver, sopts, initial_guess=guess)
     lap = time_domain_lap(res, sm, opts, NAME)
     return {"method": "radau3", "solver": solver, "N": N, "status": res.status.value, "message": res.message,
-            "success": res.success, "lap_time_s": lap.final_time, "iterations": res.iterations,
-            "solve_time_s": res.wall_time_s, "constraint_violation": res.constraint_violation,
+            "success": res.success, "lap_time_s": lap.final_time, "cost": res.cost, "iterations": res.iterations,
+            "solve_time_s": res.wall_time_s, "cpu_time_s": res.stats.get("t_proc_solve"),
+            "constraint_violation": res.constraint_violation,
             "time_per_iteration_s": res.wall_time_s / max(res.iterations, 1)}
 
 
+def isolated(fn, *args, label: dict) -> dict:
+    """``fn(*args)`` in a forked child killed after ``CHILD_TIMEOUT_S`` (then a row with status "timeout")."""
+    ctx = mp.get_context("fork")
+    q = ctx.Queue()
+    proc = ctx.Process(target=lambda: q.put(fn(*args)))
+    t0 = time.perf_counter()
+    proc.start()
+    try:
+        row = q.get(timeout=CHILD_TIMEOUT_S)
+    except queue.Empty:
+        row = dict(label, status="timeout", success=False, iterations=-1, lap_time_s=math.nan,
+                   solve_time_s=time.perf_counter() - t0, time_per_iteration_s=math.nan,
+                   message=f"killed after {CHILD_TIMEOUT_S:.0f} s (NLP construction + solve)")
+        proc.kill()
+    proc.join()
+    return row
+
+
 def main(argv: list[str]) -> None:
+    reg = 0.01
+    if "--slip-regularization" in argv:
+        i = argv.index("--slip-regularization")
+        reg = float(argv[i + 1])
+        argv = argv[:i] + argv[i + 2:]
     Ns = [int(a) for a in argv] or [50, 100, 200, 400]
     max_iter = 1000
     t0 = time.perf_counter()
-    ref = run_maneuver(NAME)
+    ref = run_maneuver(NAME, slip_regularization=reg)
     ref_row = {"method": "reference (run_maneuver, refined)", "N": ref.N, "status": ref.status.value,
-               "lap_time_s": ref.final_time, "mesh_history": ref.stats.get("mesh_history"),
+               "lap_time_s": ref.final_time, "slip_regularization": reg, "mesh_history": ref.stats.get("mesh_history"),
                "total_time_s": time.perf_counter() - t0}
     print(json.dumps(ref_row, default=str), flush=True)
     guess = spatial_guess(build_maneuver(NAME, ManeuverOptions(N=8))[1], ref)  # the reference, in tau
     rows = [ref_row]
     for N in Ns:
-        base = naive_opti(N, guess, max_iter)
+        base = isolated(naive_opti, N, guess, max_iter, reg,
+                        label={"method": "opti-naive-ms-rk4", "solver": "ipopt", "N": N})
         rows.append(base)
         print(json.dumps(base), flush=True)
         _write(rows, Ns, partial=True)
@@ -122,7 +161,7 @@ def main(argv: list[str]) -> None:
             if not solver_available(solver):
                 rows.append({"solver": solver, "N": N, "skipped": "plugin missing"})
                 continue
-            r = ours(N, solver, guess, max_iter)
+            r = isolated(ours, N, solver, guess, max_iter, reg, label={"method": "radau3", "solver": solver, "N": N})
             r["ratio_opti_naive_to_this"] = base["solve_time_s"] / r["solve_time_s"] if r["solve_time_s"] else math.nan
             rows.append(r)
             print(json.dumps(r), flush=True)
@@ -142,6 +181,8 @@ def _write(rows: list, Ns: list, partial: bool) -> dict:
             ratios[f"N={N} ipopt/fatrop time"] = ip[0]["solve_time_s"] / fa[0]["solve_time_s"]
             ratios[f"N={N} fatrop vs ipopt lap time, relative"] = abs(fa[0]["lap_time_s"] - ip[0]["lap_time_s"]) \
                 / ip[0]["lap_time_s"]
+            if "cost" in ip[0] and "cost" in fa[0]:
+                ratios[f"N={N} fatrop vs ipopt cost, relative"] = abs(fa[0]["cost"] - ip[0]["cost"]) / abs(ip[0]["cost"])
             ratios[f"N={N} both converged"] = bool(ip[0]["success"] and fa[0]["success"])
             ratios[f"N={N} ipopt/fatrop time per iteration"] = ip[0]["time_per_iteration_s"] \
                 / fa[0]["time_per_iteration_s"]
@@ -150,7 +191,7 @@ def _write(rows: list, Ns: list, partial: bool) -> dict:
             ratios[f"N={N} opti-naive/ipopt time per iteration"] = op[0]["time_per_iteration_s"] \
                 / ip[0]["time_per_iteration_s"]
     out = {"maneuver": NAME, "partial": partial, "wall_cap_s": WALL_CAP_S, "opti_wall_cap_s": OPTI_WALL_CAP_S,
-           "fatrop_max_iter": FATROP_MAX_ITER, "load_average": list(os.getloadavg()), "rows": rows,
+           "fatrop_max_iter": FATROP_MAX_ITER, "child_timeout_s": CHILD_TIMEOUT_S, "load_average": list(os.getloadavg()), "rows": rows,
            "ratios": ratios, "casadi": ca.__version__}
     dest = Path(__file__).parent / "results" / "ocp.json"
     dest.parent.mkdir(exist_ok=True)
