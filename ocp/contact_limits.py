@@ -114,7 +114,7 @@ def contact_forces_function(model: Model) -> ca.Function:
         * ``lambda_long`` -- ``lambda`` from the longitudinal balance instead,
           ``l (F_x(tires) + drag - m a_Bx) / sigma`` (N m; meaningless at ``sigma = 0``), for checks.
     """
-    P = _params(model)
+    _params(model)  # validates: the Ch.2 motorcycle with its tire parameters
     if model.nx < 8 or model.nu < 3:
         raise ConfigError(f"contact_forces_function: model {model.name!r} has {model.nx} states, {model.nu} controls")
     mu_x, mu_y = tire_peaks(model)
