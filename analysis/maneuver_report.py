@@ -485,9 +485,9 @@ def _base_motorcycle(model: Model) -> Model:
     """The 8-state motorcycle behind a maneuver model (the laps' augmented model adds tau and nu)."""
     if model.nx == 8:
         return model
-    from singletrack.models.ch2_motorcycle import motorcycle
+    from singletrack.models.ch2_motorcycle import motorcycle, motorcycle_info
 
-    return motorcycle(options=model.metadata["options"])
+    return motorcycle(options=motorcycle_info(model, "maneuver report").options)
 
 
 def add_maneuver_arguments(parser) -> None:

@@ -46,7 +46,9 @@ import numpy as np
 
 from singletrack.errors import ConfigError
 from singletrack.models import tires
-from singletrack.models.core import Mirror, Model
+from singletrack._validate import positive
+from singletrack.models.core import Mirror, Model, ModelInfo
+from singletrack.models.limits import ActuatorLimits
 from singletrack.models.lagrange import (
     NonholonomicSystem,
     bloch_equations,
@@ -57,6 +59,9 @@ from singletrack.models.params import CoupledTireParams, MotorcycleParams, load_
 
 __all__ = [
     "MotorcycleOptions",
+    "MotorcycleInfo",
+    "motorcycle_info",
+    "motorcycle_actuator_limits",
     "MotorcycleEquations",
     "STATE_NAMES",
     "CONTROL_NAMES",
@@ -146,6 +151,70 @@ class MotorcycleOptions:
     @property
     def smooth(self) -> bool:
         return self.tire in ("smooth", "coupled_smooth")
+
+
+@dataclass(frozen=True)
+class MotorcycleInfo(ModelInfo):
+    """`ModelInfo` of the Ch.2 motorcycle; ``model.info.find(MotorcycleInfo)`` tells a motorcycle apart.
+
+    Attributes
+    ----------
+    params : MotorcycleParams
+        Table 2.1 values the model was built with.
+    tire_params : CoupledTireParams
+        §2.6.1 constants of the coupled tire laws.
+    options : MotorcycleOptions
+        Tire law and regularizations.
+    implicit : casadi.Function
+        ``(x, u, acc, p) -> (residual, forces, loads, M, b, J_F)``: the implicit
+        form of the equations of motion with the load transfer (2.31), see `motorcycle`.
+    """
+
+    tire_params: object = None
+    options: MotorcycleOptions = MotorcycleOptions()
+    implicit: object = None
+
+
+def motorcycle_info(model: Model, who: str) -> MotorcycleInfo:
+    """The `MotorcycleInfo` of ``model`` (or of the motorcycle it was derived from).
+
+    Raises
+    ------
+    ConfigError
+        When ``model`` is not built by `motorcycle` (nor derived from one); ``who`` names the caller.
+    """
+    info = model.info.find(MotorcycleInfo) if isinstance(model, Model) else None
+    if info is None:
+        raise ConfigError(f"{who}: model {getattr(model, 'name', model)!r} is not a motorcycle() model; "
+                          "accepted: singletrack.models.motorcycle(...) or a model derived from it")
+    return info
+
+
+def motorcycle_actuator_limits(omega_sigma_max: float = 1.0, lambda_front_max: float = 0.1,
+                               lambda_rear_max: float = 0.1) -> ActuatorLimits:
+    """Actuator limits of the Ch.2 motorcycle's controls, shared by the plant, EIC, NMPC and compare.
+
+    Parameters
+    ----------
+    omega_sigma_max : float
+        ``|omega_sigma| = |d sigma / dt|`` limit, 1/s.
+    lambda_front_max : float
+        Front slip-ratio limit, 1: front brakes only, ``0 <= lambda_fs <= lambda_front_max``
+        (Remark 2.3).
+    lambda_rear_max : float
+        Rear slip-ratio limit, 1: ``|lambda_rs| <= lambda_rear_max`` (drive and brake).
+        The defaults 0.1 sit at the peaks ``lambda_sm`` of Table 2.1: beyond them the
+        tire law falls and the slip is unstable.
+
+    Returns
+    -------
+    ActuatorLimits
+        Keyed by ``omega_sigma``, ``lambda_fs``, ``lambda_rs``.
+    """
+    w = positive("omega_sigma_max", omega_sigma_max, unit="1/s")
+    lf = positive("lambda_front_max", lambda_front_max)
+    lr = positive("lambda_rear_max", lambda_rear_max)
+    return ActuatorLimits({"omega_sigma": (-w, w), "lambda_fs": (0.0, lf), "lambda_rs": (-lr, lr)})
 
 
 @dataclass(frozen=True)
@@ -398,7 +467,7 @@ def motorcycle(
         States ``X, Y, psi, phi_b, dphi_b, v_rx, v_ry, sigma``; controls
         ``omega_sigma, lambda_fs, lambda_rs``; parameters by name; outputs
         ``phi_s`` (2.2), slips, tire forces, normal loads, ``M_s`` (2.12),
-        accelerations and energy.  ``model.metadata["implicit"]`` is the
+        accelerations and energy.  ``model.info.implicit`` (a `MotorcycleInfo`) is the
         implicit form ``(x, u, acc, p) -> (residual, forces, loads, M, b,
         J_F)`` with ``acc = (ddphi_b, dv_rx, dv_ry)``: ``residual = 0`` at the
         model's accelerations, the tire forces are SAE forces on the vehicle
@@ -517,7 +586,8 @@ def motorcycle(
         control_bounds=([-math.inf, -1.0, -1.0], [math.inf, 1.0, 1.0]),
         outputs=outputs,
         mirror=Mirror(STATE_MIRROR, CONTROL_MIRROR),
-        metadata={"params": params, "tire_params": tire_params, "options": opts, "implicit": implicit},
+        info=MotorcycleInfo(params=params, equation="(2.17)-(2.31)", tire_params=tire_params, options=opts,
+                            implicit=implicit),
     )
     return model
 

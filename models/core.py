@@ -26,7 +26,72 @@ import numpy as np
 
 from singletrack.errors import ConfigError, ModelError
 
-__all__ = ["Variable", "VariableSet", "Mirror", "IntegratorOptions", "Model"]
+__all__ = ["Variable", "VariableSet", "Mirror", "IntegratorOptions", "ModelInfo", "Model", "rk4"]
+
+
+def rk4(f, x, h, substeps: int = 1):
+    """Classical fourth-order Runge-Kutta over ``substeps`` equal steps of an autonomous ``xdot = f(x)``.
+
+    Parameters
+    ----------
+    f : callable
+        ``f(x) -> xdot``; close over controls and parameters held constant
+        (``lambda z: model.f(z, u, p)``). Works on numbers, numpy arrays and
+        CasADi SX/MX alike.
+    x : array_like or casadi.SX or casadi.MX
+        State at the start of the interval.
+    h : float or casadi expression
+        Interval length (s, or the model's independent variable).
+    substeps : int
+        Number of RK4 steps of length ``h / substeps``.
+
+    Returns
+    -------
+    Same type as ``x``: the state at the end of the interval.
+    """
+    dt = h / substeps
+    for _ in range(substeps):
+        k1 = f(x)
+        k2 = f(x + dt / 2 * k1)
+        k3 = f(x + dt / 2 * k2)
+        k4 = f(x + dt * k3)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
+@dataclass(frozen=True)
+class ModelInfo:
+    """Typed description of a model: where it comes from and what built it.
+
+    Model modules subclass it with their own fields (the Ch.2 motorcycle's
+    `singletrack.models.ch2_motorcycle.MotorcycleInfo` carries its tire
+    options and the implicit load-transfer functions); a derived model (the
+    spatial or the time-augmented form of another) keeps the info of the model
+    it was built from in ``base``. Code asks ``model.info.find(MotorcycleInfo)``
+    instead of testing dictionary keys.
+
+    Attributes
+    ----------
+    params : object or None
+        The parameter dataclass the model was built from (`singletrack.models.params`).
+    equation : str
+        The dissertation's equation numbers of the model.
+    base : ModelInfo or None
+        Info of the model this one was derived from.
+    """
+
+    params: object = None
+    equation: str = ""
+    base: "ModelInfo | None" = None
+
+    def find(self, kind: type) -> "ModelInfo | None":
+        """This info or the nearest ``base`` that is an instance of ``kind``; None if there is none."""
+        info: ModelInfo | None = self
+        while info is not None:
+            if isinstance(info, kind):
+                return info
+            info = info.base
+        return None
 
 
 @dataclass(frozen=True)
@@ -241,7 +306,7 @@ class Model:
         p_default: np.ndarray,
         outputs: Mapping[str, tuple[ca.SX, str]] | None = None,
         mirror: Mirror | None = None,
-        metadata: Mapping[str, object] | None = None,
+        info: ModelInfo | None = None,
     ) -> None:
         self.name = name
         self.x, self.u, self.p = x, u, p
@@ -268,7 +333,9 @@ class Model:
                 f"expected {len(x)} / {len(u)}"
             )
         self.mirror = mirror
-        self.metadata = dict(metadata or {})
+        if info is not None and not isinstance(info, ModelInfo):
+            raise ModelError(f"{name}: info of type {type(info).__name__}; accepted: ModelInfo")
+        self.info = info if info is not None else ModelInfo()
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -291,7 +358,7 @@ class Model:
         control_bounds: tuple[Sequence[float], Sequence[float]] | None = None,
         outputs: Mapping[str, tuple[ca.SX, str]] | None = None,
         mirror: Mirror | None = None,
-        metadata: Mapping[str, object] | None = None,
+        info: ModelInfo | None = None,
     ) -> "Model":
         """Build a `Model` from CasADi SX symbols.
 
@@ -319,8 +386,8 @@ class Model:
             Named outputs, expressions in ``x``, ``u``, ``p``.
         mirror : Mirror, optional
             Left/right symmetry of the model.
-        metadata : mapping, optional
-            Free-form information (parameter dataclass, options).
+        info : ModelInfo, optional
+            Typed description (parameter dataclass, equations, model options).
 
         Returns
         -------
@@ -359,7 +426,7 @@ class Model:
         free = set(ca.symvar(xdot)) - set(ca.symvar(ca.vertcat(x, u, p)))
         if free:
             raise ModelError(f"Model.from_casadi: xdot depends on unknown symbols {sorted(str(s) for s in free)}")
-        return cls(name, xs, us, ps, xdot, np.asarray(p_default, dtype=float), outputs, mirror, metadata)
+        return cls(name, xs, us, ps, xdot, np.asarray(p_default, dtype=float), outputs, mirror, info)
 
     # ------------------------------------------------------------------ names
     @property
@@ -387,7 +454,7 @@ class Model:
         return len(self.u)
 
     @property
-    def np(self) -> int:
+    def n_p(self) -> int:
         return len(self.p)
 
     def parameters(self, **overrides: float) -> np.ndarray:
@@ -398,7 +465,7 @@ class Model:
         return p
 
     def __repr__(self) -> str:
-        return f"Model({self.name!r}, x={list(self.state_names)}, u={list(self.control_names)}, n_p={self.np})"
+        return f"Model({self.name!r}, x={list(self.state_names)}, u={list(self.control_names)}, n_p={self.n_p})"
 
     # ------------------------------------------------------------------ numerics
     def _batch(self, value, n: int, label: str) -> tuple[np.ndarray, bool]:
@@ -414,7 +481,7 @@ class Model:
     def _args(self, x, u, p):
         xb, bx = self._batch(x, self.nx, "x")
         ub, bu = self._batch(u, self.nu, "u")
-        pb, bp = self._batch(self.p_default if p is None else p, self.np, "p")
+        pb, bp = self._batch(self.p_default if p is None else p, self.n_p, "p")
         sizes = {s.shape[0] for s in (xb, ub, pb)} - {1}
         if len(sizes) > 1:
             raise ModelError(f"{self.name}: batch sizes of x, u, p disagree: {xb.shape[0]}, {ub.shape[0]}, {pb.shape[0]}")
@@ -489,20 +556,13 @@ class Model:
             raise ConfigError(f"discretize: dt = {dt!r}; accepted: finite > 0")
         x, u, p = self.x.sym, self.u.sym, self.p.sym
         if options.method == "rk4":
-            h = dt / options.substeps
-            xk = x
-            for _ in range(options.substeps):
-                k1 = self.f(xk, u, p)
-                k2 = self.f(xk + h / 2 * k1, u, p)
-                k3 = self.f(xk + h / 2 * k2, u, p)
-                k4 = self.f(xk + h * k3, u, p)
-                xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            xk = rk4(lambda z: self.f(z, u, p), x, dt, options.substeps)
             return ca.Function(f"{self.name}_rk4", [x, u, p], [xk], ["x", "u", "p"], ["x_next"])
         up = ca.vertcat(u, p)
         dae = {"x": x, "p": up, "ode": self._xdot}
         opts = {"abstol": options.abstol, "reltol": options.reltol, "max_num_steps": options.max_num_steps}
         integ = ca.integrator(f"{self.name}_{options.method}", options.method, dae, 0.0, dt, opts)
-        xs, us, ps = ca.MX.sym("x", self.nx), ca.MX.sym("u", self.nu), ca.MX.sym("p", self.np)
+        xs, us, ps = ca.MX.sym("x", self.nx), ca.MX.sym("u", self.nu), ca.MX.sym("p", self.n_p)
         xn = integ(x0=xs, p=ca.vertcat(us, ps))["xf"]
         return ca.Function(f"{self.name}_{options.method}_step", [xs, us, ps], [xn], ["x", "u", "p"], ["x_next"])
 

@@ -30,10 +30,10 @@ from typing import Literal
 import casadi as ca
 
 from singletrack.errors import ConfigError
-from singletrack.models.core import Mirror, Model
+from singletrack.models.core import Mirror, Model, ModelInfo
 from singletrack.models.params import BikebotParams, load_params
 
-__all__ = ["GyroAssumptions", "gyro_bicycle"]
+__all__ = ["GyroAssumptions", "GyroBicycleInfo", "gyro_bicycle"]
 
 
 @dataclass(frozen=True)
@@ -64,6 +64,21 @@ class GyroAssumptions:
                 raise ConfigError(f"GyroAssumptions.{k} = {v!r}; accepted: finite > 0")
         if not 0 < self.s_w_max < 1:
             raise ConfigError(f"GyroAssumptions.s_w_max = {self.s_w_max!r}; accepted: 0 < s_w_max < 1 (3.16)")
+
+
+@dataclass(frozen=True)
+class GyroBicycleInfo(ModelInfo):
+    """`ModelInfo` of the gyro bicycle: the assumed balancer values and the model's form.
+
+    Attributes
+    ----------
+    assumptions : GyroAssumptions
+    form : {"torque", "velocity", "simplified"}
+        (3.12)-(3.13), (3.14)-(3.15) or (3.20).
+    """
+
+    assumptions: GyroAssumptions = GyroAssumptions()
+    form: str = "torque"
 
 
 _PNAMES = ("m", "I_x", "I_wx", "I_wz", "I_wy", "h_b", "g", "omega_s")
@@ -131,6 +146,7 @@ def gyro_bicycle(params: BikebotParams | None = None, form: Literal["torque", "v
         state_bounds=sb, control_bounds=cb,
         outputs={"p_x": (p_x, "kg m^2/s"), "I_s": (I_s, "kg m^2")},
         mirror=mirror,
-        metadata={"params": params, "assumptions": assumptions, "form": form,
-                  "equation": {"torque": "(3.12)-(3.13)", "velocity": "(3.14)-(3.15)", "simplified": "(3.20)"}[form]},
+        info=GyroBicycleInfo(params=params, assumptions=assumptions, form=form,
+                             equation={"torque": "(3.12)-(3.13)", "velocity": "(3.14)-(3.15)",
+                                       "simplified": "(3.20)"}[form]),
     )

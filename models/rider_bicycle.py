@@ -21,7 +21,7 @@ import math
 import casadi as ca
 import numpy as np
 
-from singletrack.models.core import Mirror, Model
+from singletrack.models.core import Mirror, Model, ModelInfo
 from singletrack.models.params import RiderBicycleParams, load_params
 
 __all__ = ["rider_bicycle", "steering_angle_from_input", "printed_f1"]
@@ -98,5 +98,5 @@ def rider_bicycle(params: RiderBicycleParams | None = None) -> Model:
         parameter_names=list(_PNAMES), p_default=[getattr(params, k) for k in _PNAMES],
         state_units=["rad", "rad/s", "rad", "rad/s"], control_units=["N m", "N m"], parameter_units=list(_PUNITS),
         outputs=outputs, mirror=Mirror((-1.0,) * 4, (-1.0, -1.0)),
-        metadata={"params": params, "equation": "(6.3)-(6.4)", "disturbance_inputs": ("tau_h",)},
+        info=ModelInfo(params=params, equation="(6.3)-(6.4); tau_h is the disturbance input"),
     )

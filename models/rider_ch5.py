@@ -44,7 +44,7 @@ import casadi as ca
 import numpy as np
 
 from singletrack.errors import ConfigError, ModelError
-from singletrack.models.core import Model
+from singletrack.models.core import Model, ModelInfo
 from singletrack.models.lagrange import NonholonomicSystem, bloch_equations, linear_form
 from singletrack.models.params import RiderBicycleParams, RiderSensingParams, load_params
 
@@ -730,6 +730,5 @@ def ekf_model(params: Ch5Params | None = None, bias_model: bool = True) -> Model
         p_default=params.vector(), state_units=units,
         control_units=["rad/s"] * 6 + ["m/s^2"] * 6 + ["m/s"],
         parameter_units=None, outputs=outputs,
-        metadata={"params": params, "equation": "(5.16), (5.18)", "bias_model": bias_model,
-                  "measurements": EKF_OUTPUTS},
+        info=ModelInfo(params=params, equation="(5.16), (5.18)" + (" with gyro biases" if bias_model else "")),
     )

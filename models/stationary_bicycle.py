@@ -25,7 +25,7 @@ import casadi as ca
 import numpy as np
 
 from singletrack.errors import ConfigError
-from singletrack.models.core import Mirror, Model
+from singletrack.models.core import Mirror, Model, ModelInfo
 from singletrack.models.params import BikebotParams, load_params
 
 __all__ = ["stationary_bicycle", "delta_h_b", "steering_gain", "phi_b_max_static", "ALPHA_SIMPLIFIED",
@@ -124,5 +124,5 @@ def stationary_bicycle(params: BikebotParams | None = None,
         control_bounds=([-PHI_G_MAX], [PHI_G_MAX]),
         outputs={"f1": (f1, "1/s^2"), "f2": (f2, "1/s^2"), "delta_h_b": (dh, "m")},
         mirror=Mirror((-1.0, -1.0), (-1.0,)),
-        metadata={"params": params, "form": form, "equation": "(3.5)" if form == "exact" else "(3.8)"},
+        info=ModelInfo(params=params, equation="(3.5)" if form == "exact" else "(3.8)"),
     )

@@ -129,7 +129,7 @@ class GyroEnergyShaping:
             raise ConfigError(f"GyroEnergyShaping: model {model.name!r} needs state 's_w' (velocity/simplified form)")
         self.model, self.options = model, options
         q = dict(zip(model.parameter_names, model.p_default))
-        a = model.metadata["assumptions"]
+        a = model.info.assumptions
         self.s_max, self.u_max = a.s_w_max, a.u_w_max
         m, h, g, Iwz, ws, b = q["m"], q["h_b"], q["g"], q["I_wz"], q["omega_s"], options.b
         self.L = (g + b) * m * h**2 / (Iwz * b * ws)           # (3.22)

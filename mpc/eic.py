@@ -45,6 +45,7 @@ import casadi as ca
 import numpy as np
 
 from singletrack.errors import ConfigError
+from singletrack.models.ch2_motorcycle import motorcycle_info
 from singletrack.models.core import Model
 from singletrack.ocp.paths import require_continuity
 
@@ -173,14 +174,12 @@ def eic_symbolic(model: Model, p, gains: EICGains) -> EICSymbolic:
     Parameters
     ----------
     model : Model
-        A `singletrack.models.motorcycle` model (its ``metadata["implicit"]`` is used).
+        A `singletrack.models.motorcycle` model (its ``info.implicit`` is used).
     p : array_like, shape (n_p,)
         Parameters of the prediction model.
     gains : EICGains
     """
-    implicit = model.metadata.get("implicit")
-    if implicit is None:
-        raise ConfigError(f"EIC: model {model.name!r} has no implicit equations; accepted: a motorcycle() model")
+    implicit = motorcycle_info(model, "EIC").implicit
     p = ca.DM(np.asarray(p, dtype=float))
     l = float(p[model.p.index("l")])
     h_b = float(p[model.p.index("h_b")])
@@ -268,13 +267,13 @@ class EICTracking:
         self.gains = gains or EICGains()
         self.limits = limits or EICLimits()
         self.p = np.asarray(model.p_default if p is None else p, dtype=float)
-        if self.p.shape != (model.np,):
-            raise ConfigError(f"EICTracking: p has shape {self.p.shape}, expected ({model.np},)")
+        if self.p.shape != (model.n_p,):
+            raise ConfigError(f"EICTracking: p has shape {self.p.shape}, expected ({model.n_p},)")
         self.use_measured_acceleration = use_measured_acceleration
         self.sym = eic_symbolic(model, self.p, self.gains)
-        self._implicit = model.metadata["implicit"]
+        self._implicit = motorcycle_info(model, "EICTracking").implicit
         # Longitudinal tire forces and their slip derivatives (AD), for inverting the tire law.
-        xs, accs, ps = ca.SX.sym("x", model.nx), ca.SX.sym("acc", 3), ca.SX.sym("p", model.np)
+        xs, accs, ps = ca.SX.sym("x", model.nx), ca.SX.sym("acc", 3), ca.SX.sym("p", model.n_p)
         omega, slips = ca.SX.sym("omega_sigma"), ca.SX.sym("slips", 2)
         F_long = self._implicit(xs, ca.vertcat(omega, slips), accs, ps)[1][[0, 2]]
         self._long_forces = ca.Function("long_forces", [xs, ca.vertcat(omega, slips), accs, ps],

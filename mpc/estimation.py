@@ -169,8 +169,8 @@ class DiscreteEKF:
         self._noise_idx = [model.u.index(k) for k in input_noise]
         self._noise_var = np.array([float(v) ** 2 for v in input_noise.values()])
         self.p = model.p_default.copy() if p is None else np.asarray(p, dtype=float).reshape(-1)
-        if self.p.size != model.np:
-            raise ConfigError(f"DiscreteEKF: p has {self.p.size} entries, expected {model.np}")
+        if self.p.size != model.n_p:
+            raise ConfigError(f"DiscreteEKF: p has {self.p.size} entries, expected {model.n_p}")
         x, u, u_next, pp = model.x.sym, model.u.sym, ca.SX.sym("u_next", model.nu), model.p.sym
         if self.options.discretization == "euler":
             xn = x + self.dt * model.f(x, u, pp)
@@ -198,7 +198,7 @@ class DiscreteEKF:
     def _fused_step(self) -> ca.Function:
         """One call per sample: predict with ``u(k-1)``, update with ``y(k), u(k)`` (same algebra
         as :meth:`predict` and :meth:`update`, as one SX function to avoid Python overhead)."""
-        nx, nu, ny, npar = self.model.nx, self.model.nu, len(self.measurements), self.model.np
+        nx, nu, ny, npar = self.model.nx, self.model.nu, len(self.measurements), self.model.n_p
         x, P = ca.SX.sym("x", nx), ca.SX.sym("P", nx, nx)
         u0, u1, y, p = ca.SX.sym("u_prev", nu), ca.SX.sym("u", nu), ca.SX.sym("y", ny), ca.SX.sym("p", npar)
         xn, F, G = self.predict_function(x, u0, u1, p)

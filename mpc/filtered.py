@@ -148,8 +148,8 @@ class ModelStateFilter:
             q[names.index(k)] = v
         self.Q = np.diag((q * o.period) ** 2)
         self.p = np.asarray(model.p_default if p is None else p, dtype=float).reshape(-1)
-        if self.p.size != model.np:
-            raise ConfigError(f"ModelStateFilter: p has {self.p.size} entries, expected {model.np}")
+        if self.p.size != model.n_p:
+            raise ConfigError(f"ModelStateFilter: p has {self.p.size} entries, expected {model.n_p}")
         self._map = rk4_sensitivities(model.f, self.p, o.period, int(o.substeps), name="state_filter_rk4")
         self.x: np.ndarray | None = None
         self.P: np.ndarray | None = None

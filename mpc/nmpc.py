@@ -88,6 +88,7 @@ import numpy as np
 
 from singletrack.errors import ConfigError
 from singletrack.mpc.codegen import rk4_sensitivities
+from singletrack.models.ch2_motorcycle import motorcycle_info
 from singletrack.models.core import Model
 from singletrack.ocp.paths import require_continuity
 from singletrack.ocp.transcription import TranscriptionOptions, build_interval
@@ -566,8 +567,7 @@ class NMPCTracking:
     """
 
     def __init__(self, model: Model, reference, options: NMPCOptions | None = None, p=None) -> None:
-        if "implicit" not in model.metadata:
-            raise ConfigError(f"NMPCTracking: model {model.name!r} is not a motorcycle() model")
+        motorcycle_info(model, "NMPCTracking")
         require_continuity(reference, 1, "NMPCTracking")
         self.model, self.reference = model, reference
         self.options = o = options or NMPCOptions()

@@ -78,6 +78,7 @@ import casadi as ca
 import numpy as np
 
 from singletrack.errors import ConfigError
+from singletrack.models.ch2_motorcycle import motorcycle_info
 from singletrack.models.core import Model
 from singletrack.mpc.codegen import rk4_sensitivities
 from singletrack.mpc.nmpc import MultipleShootingProblem, NMPCOptions
@@ -289,8 +290,7 @@ class NMPCPathFollowing:
 
     def __init__(self, model: Model, path, options: NMPCOptions | None = None,
                  path_options: PathFollowingOptions | None = None, p=None) -> None:
-        if "implicit" not in model.metadata:
-            raise ConfigError(f"NMPCPathFollowing: model {model.name!r} is not a motorcycle() model")
+        motorcycle_info(model, "NMPCPathFollowing")
         require_continuity(path, 2, "NMPCPathFollowing")
         if options is not None and not isinstance(options, NMPCOptions):
             raise ConfigError(f"NMPCPathFollowing.options of type {type(options).__name__}; accepted: NMPCOptions")

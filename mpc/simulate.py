@@ -303,8 +303,8 @@ def _parameter_vector(model: Model, p) -> np.ndarray:
             raise ConfigError(f"p: unknown parameters {unknown}; known: {list(model.parameter_names)}")
         return model.parameters(**p)
     arr = np.array(p, dtype=float).reshape(-1) if np.ndim(p) <= 1 else np.array(p, dtype=float)
-    if arr.shape != (model.np,):
-        raise ModelError(f"p has shape {np.shape(p)}, expected ({model.np},) for parameters {list(model.parameter_names)}")
+    if arr.shape != (model.n_p,):
+        raise ModelError(f"p has shape {np.shape(p)}, expected ({model.n_p},) for parameters {list(model.parameter_names)}")
     if not np.all(np.isfinite(arr)):
         raise ConfigError(f"p contains NaN/inf: {dict(zip(model.parameter_names, arr.tolist()))}")
     return arr
@@ -367,7 +367,7 @@ def _plant_step(model: Model, dt: float, options: IntegratorOptions, with_w: boo
     """``F(x, u, p[, w]) -> x_next`` built once; with ``w`` an additive xdot held over the step."""
     if not with_w:
         return model.discretize(dt, options)
-    xs, us, ps = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu), ca.SX.sym("p", model.np)
+    xs, us, ps = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu), ca.SX.sym("p", model.n_p)
     ws = ca.SX.sym("w", model.nx)
     xdot = model.f(xs, us, ps) + ws
     aug = Model.from_casadi(
@@ -375,14 +375,14 @@ def _plant_step(model: Model, dt: float, options: IntegratorOptions, with_w: boo
         xs,
         ca.vertcat(us, ws),
         xdot,
-        ps if model.np else None,
+        ps if model.n_p else None,
         state_names=model.state_names,
         control_names=list(model.control_names) + [f"w_{n}" for n in model.state_names],
-        parameter_names=model.parameter_names if model.np else None,
-        p_default=model.p_default if model.np else None,
+        parameter_names=model.parameter_names if model.n_p else None,
+        p_default=model.p_default if model.n_p else None,
     )
     F = aug.discretize(dt, options)
-    xm, um, pm, wm = (ca.MX.sym(n, k) for n, k in (("x", model.nx), ("u", model.nu), ("p", model.np), ("w", model.nx)))
+    xm, um, pm, wm = (ca.MX.sym(n, k) for n, k in (("x", model.nx), ("u", model.nu), ("p", model.n_p), ("w", model.nx)))
     return ca.Function(f"{model.name}_step_w", [xm, um, pm, wm], [F(xm, ca.vertcat(um, wm), pm)],
                        ["x", "u", "p", "w"], ["x_next"])
 
@@ -391,7 +391,7 @@ def _scalar_output_function(model: Model, names: tuple[str, ...]) -> ca.Function
     if not names:
         return None
     h = model.output_function
-    xs, us, ps = ca.MX.sym("x", model.nx), ca.MX.sym("u", model.nu), ca.MX.sym("p", model.np)
+    xs, us, ps = ca.MX.sym("x", model.nx), ca.MX.sym("u", model.nu), ca.MX.sym("p", model.n_p)
     res = h(x=xs, u=us, p=ps)
     return ca.Function(f"{model.name}_h_scalar", [xs, us, ps], [ca.vertcat(*[res[n] for n in names])])
 

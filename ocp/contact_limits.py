@@ -57,6 +57,7 @@ import casadi as ca
 
 from singletrack.errors import ConfigError
 from singletrack.models import tires
+from singletrack.models.ch2_motorcycle import motorcycle_info
 from singletrack.models.core import Model
 
 __all__ = ["CONTACT_OUTPUTS", "contact_forces_function", "contact_limit_rows", "load_loop_margin_function",
@@ -67,9 +68,9 @@ CONTACT_OUTPUTS = ("yaw_reaction", "R_f", "R_r", "a_B", "N_dyn", "F_fz_dyn", "F_
 
 
 def _params(model: Model) -> dict:
-    if model.metadata.get("implicit") is None or "k_gamma" not in model.parameter_names:
-        raise ConfigError(f"contact_limits: model {model.name!r} is not the Ch.2 motorcycle "
-                          "(metadata['implicit'] and the piecewise tire parameters are needed)")
+    motorcycle_info(model, "contact_limits")
+    if "k_gamma" not in model.parameter_names:
+        raise ConfigError(f"contact_limits: model {model.name!r} lacks the piecewise tire parameters of Table 2.1")
     return dict(zip(model.parameter_names, model.p_default))
 
 
@@ -83,8 +84,7 @@ def tire_peaks(model: Model) -> tuple[float, float]:
     combined slip only lowers its peaks, so the ellipse through them is an outer bound.
     """
     P = _params(model)
-    opts = model.metadata.get("options")
-    if opts is not None and opts.coupled:
+    if motorcycle_info(model, "tire_peaks").options.coupled:
         return (float(P["k_0x"] * P["lambda_sm0"] / P["F_z_nominal"]),
                 float(P["k_0y"] * P["lambda_gm0"] / P["F_z_nominal"]))
     return (float(P["k_lambda"] * P["lambda_sm"] / P["F_z_nominal"]),
@@ -118,7 +118,7 @@ def contact_forces_function(model: Model) -> ca.Function:
     if model.nx < 8 or model.nu < 3:
         raise ConfigError(f"contact_forces_function: model {model.name!r} has {model.nx} states, {model.nu} controls")
     mu_x, mu_y = tire_peaks(model)
-    x, u, p = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu), ca.SX.sym("p", model.np)
+    x, u, p = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu), ca.SX.sym("p", model.n_p)
     ip = {n: i for i, n in enumerate(model.parameter_names)}
     m, g, l, l_b, h = (p[ip[n]] for n in ("m", "g", "l", "l_b", "h_b"))
     Iyy, Izz, Ixz, Cd = (p[ip[n]] for n in ("I_yy", "I_zz", "I_xz", "C_d"))
@@ -173,17 +173,15 @@ def load_loop_margin_function(base: Model) -> ca.Function:
     Parameters
     ----------
     base : Model
-        The Ch.2 motorcycle (``metadata["implicit"]`` present).
+        The Ch.2 motorcycle (or a model derived from it).
 
     Returns
     -------
     casadi.Function
         ``(x (8,), u (3,), p (n_p,)) -> D`` (dimensionless).
     """
-    imp = base.metadata.get("implicit")
-    if imp is None:
-        raise ConfigError(f"load_loop_margin_function: model {base.name!r} has no metadata['implicit']")
-    x, u, p = ca.SX.sym("x", base.nx), ca.SX.sym("u", base.nu), ca.SX.sym("p", base.np)
+    imp = motorcycle_info(base, "load_loop_margin_function").implicit
+    x, u, p = ca.SX.sym("x", base.nx), ca.SX.sym("u", base.nu), ca.SX.sym("p", base.n_p)
     acc = ca.SX.sym("acc", imp.size1_in(2))
     out = imp(x=x, u=u, acc=acc, p=p)
     jac = ca.jacobian(out["residual"], acc)  # M + J_F G: the residual is affine in acc
@@ -196,7 +194,7 @@ _COUPLED_NAMES = ("k_0x", "k_0y", "a_1", "a_2", "a_3", "lambda_sm0", "lambda_gm0
 def longitudinal_peak(model: Model) -> float:
     """Peak longitudinal slip ratio of the model's tire law: ``lambda_sm0`` (coupled, (2.61)) or ``lambda_sm``."""
     P = _params(model)
-    return float(P["lambda_sm0"] if model.metadata["options"].coupled else P["lambda_sm"])
+    return float(P["lambda_sm0"] if motorcycle_info(model, "contact_limits").options.coupled else P["lambda_sm"])
 
 
 def tire_and_steer_rows(model: Model, options):
@@ -225,7 +223,7 @@ def tire_and_steer_rows(model: Model, options):
     m_g = float(P["m"]) * float(P["g"])
     steer_max = math.radians(options.steer_max_deg)
     loop = load_loop_margin_function(model)
-    coupled = model.metadata["options"].coupled
+    coupled = motorcycle_info(model, "contact_limits").options.coupled
     names = list(model.parameter_names)
     iu = model.u.index
 

@@ -103,7 +103,7 @@ import numpy as np
 
 from singletrack.errors import ConfigError
 from singletrack.models.ch2_motorcycle import MotorcycleOptions, motorcycle
-from singletrack.models.core import Model
+from singletrack.models.core import Model, ModelInfo
 from singletrack.ocp import paths
 from singletrack.ocp.ocp import OCP, InitialGuess
 from singletrack.ocp.contact_limits import (
@@ -269,7 +269,7 @@ def augmented_model(base: Model) -> Model:
     nx, nu = base.nx, base.nu
     x = ca.SX.sym("x", nx + 1)
     u = ca.SX.sym("u", nu + 1)
-    p = ca.SX.sym("p", base.np)
+    p = ca.SX.sym("p", base.n_p)
     xdot = ca.vertcat(base.f(x[:nx], u[:nu], p), u[nu])
     outs = {}
     if base.output_function is not None:
@@ -284,7 +284,7 @@ def augmented_model(base: Model) -> Model:
         parameter_units=list(base.p.units),
         state_bounds=(list(base.x.lower) + [-math.inf], list(base.x.upper) + [math.inf]),
         control_bounds=(list(base.u.lower) + [0.0], list(base.u.upper) + [math.inf]),
-        outputs=outs, metadata=dict(base.metadata, augmented_from=base.name),
+        outputs=outs, info=ModelInfo(params=base.info.params, equation=base.info.equation, base=base.info),
     )
 
 
@@ -340,7 +340,7 @@ def topp_guess(model: Model, tr: paths.LissajousTrajectory, mu_scale: float = 0.
     from singletrack.ocp.topp_constraints import motorcycle_limits
 
     path = tr.path()
-    lim = motorcycle_limits(model.metadata["params"], mu_scale=mu_scale, phi_max=phi_max)
+    lim = motorcycle_limits(model.info.params, mu_scale=mu_scale, phi_max=phi_max)
     prof = solve_topp(TOPPProblem(path, n, lim.constraints, periodic=True), "socp")
     if not prof.ok:
         raise ConfigError(f"topp_guess: TOPP failed ({prof.status.value}: {prof.message})")
@@ -358,7 +358,7 @@ def _guess_along(model: Model, tr: paths.LissajousTrajectory, s: np.ndarray, t: 
     kappa = np.asarray(path.curvature(s))
     tau = np.asarray(path.tau_of_s(s)) if hasattr(path, "tau_of_s") else s / path.length * tr.period
     tau[-1] = tr.period
-    pr = model.metadata["params"]
+    pr = model.info.params
     g, lw = float(pr.g), float(pr.l)
     x = np.zeros((n + 1, model.nx))
     ix = model.x.index
@@ -378,7 +378,7 @@ def _v_guess(tr, model) -> float:
     """Speed at which the tightest turn of the curve needs 0.5 g lateral acceleration, m/s."""
     path = tr.path()
     k = np.max(np.abs(path.curvature(np.linspace(0, path.length, 2000))))
-    return float(math.sqrt(0.5 * float(model.metadata["params"].g) / k))
+    return float(math.sqrt(0.5 * float(model.info.params.g) / k))
 
 
 def _slip_bounds(options: ManeuverOptions, base: Model) -> dict:
@@ -554,7 +554,7 @@ def spatial_guess(sm: Model, guess: InitialGuess | OCPResult) -> InitialGuess:
     Rows where ``tau`` does not increase are dropped (the spatial mesh is in ``tau``).
     """
     t, x, u = (np.asarray(a, dtype=float) for a in (guess.t, guess.x, guess.u))
-    n_base = sm.metadata["base_model"].nx
+    n_base = sm.info.base_model.nx
     if x.shape[1] != n_base + 1:
         raise ConfigError(f"spatial_guess: the guess has {x.shape[1]} states; accepted: {n_base + 1} "
                           "(the augmented model's, tau last)")
@@ -598,7 +598,7 @@ def _lap_path_function(name: str, md: Model, options: ManeuverOptions) -> ca.Fun
     """``(x, u, p) -> (values, lower, upper)``: ``e_n`` and the physical rows, on the augmented model."""
     tr = _lissajous(name)
     base = _lap_motorcycle(options)
-    x, u, p = ca.SX.sym("x", md.nx), ca.SX.sym("u", md.nu), ca.SX.sym("p", md.np)
+    x, u, p = ca.SX.sym("x", md.nx), ca.SX.sym("u", md.nu), ca.SX.sym("p", md.n_p)
     e_n = _foot_offsets(tr, md, x)[1]
     rows, lo, hi = tire_and_steer_rows(base, options)
     o = md.output_function(x=x, u=u, p=p)

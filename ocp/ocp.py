@@ -193,8 +193,8 @@ class OCP:
             final_time_guess = math.sqrt(lo * hi) if math.isfinite(hi) else max(1.0, lo)
         self.T_guess = float(final_time if final_time is not None else final_time_guess)
         self.p = np.asarray(model.p_default if p is None else p, dtype=float).reshape(-1)
-        if self.p.size != model.np:
-            raise ConfigError(f"OCP: p has {self.p.size} entries; accepted: {model.np}")
+        if self.p.size != model.n_p:
+            raise ConfigError(f"OCP: p has {self.p.size} entries; accepted: {model.n_p}")
         self.x_lo, self.x_hi = model.x.lower.copy(), model.x.upper.copy()
         self.u_lo, self.u_hi = model.u.lower.copy(), model.u.upper.copy()
         self.x0_lo, self.x0_hi = self.x_lo.copy(), self.x_hi.copy()
@@ -261,7 +261,7 @@ class OCP:
         and returns an expression of shape (m,) or (m, 1); ``scale`` (m,)
         divides the constraint for conditioning.
         """
-        f = self._sym_fun(name, fun, [("x", self.model.nx), ("u", self.model.nu), ("p", self.model.np)])
+        f = self._sym_fun(name, fun, [("x", self.model.nx), ("u", self.model.nu), ("p", self.model.n_p)])
         m = f.size1_out(0)
         lo, hi = _vec(lower, m, "lower"), _vec(upper, m, "upper")
         if np.any(lo > hi):
@@ -288,7 +288,7 @@ class OCP:
     def set_lagrange(self, fun: Callable) -> None:
         """Lagrange integrand ``L(x, u, p)`` (scalar)."""
         self._lagrange = self._sym_fun("lagrange", fun, [("x", self.model.nx), ("u", self.model.nu),
-                                                         ("p", self.model.np)])
+                                                         ("p", self.model.n_p)])
 
     def set_mayer(self, fun: Callable) -> None:
         """Mayer term ``phi(x0, xT, T)`` (scalar)."""
@@ -423,7 +423,7 @@ class OCP:
 
     def _control_rows(self, c: _Constraint) -> np.ndarray:
         """Indices of the rows of path constraint ``c`` that depend (structurally) on the controls."""
-        x, u, p = ca.SX.sym("x", self.model.nx), ca.SX.sym("u", self.model.nu), ca.SX.sym("p", self.model.np)
+        x, u, p = ca.SX.sym("x", self.model.nx), ca.SX.sym("u", self.model.nu), ca.SX.sym("p", self.model.n_p)
         jac = ca.jacobian(c.fun(x, u, p), u)
         return np.unique(np.array(jac.sparsity().get_triplet()[0], dtype=int))
 
@@ -637,7 +637,7 @@ class OCP:
     def _path_function(self) -> ca.Function | None:
         if not self._path:
             return None
-        x, u, p = ca.SX.sym("x", self.model.nx), ca.SX.sym("u", self.model.nu), ca.SX.sym("p", self.model.np)
+        x, u, p = ca.SX.sym("x", self.model.nx), ca.SX.sym("u", self.model.nu), ca.SX.sym("p", self.model.n_p)
         vals = ca.vertcat(*[c.fun(x, u, p) for c in self._path])
         lo = ca.DM(np.concatenate([c.lower for c in self._path]))
         hi = ca.DM(np.concatenate([c.upper for c in self._path]))

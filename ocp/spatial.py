@@ -43,9 +43,9 @@ import casadi as ca
 import numpy as np
 
 from singletrack.errors import ConfigError, ModelError
-from singletrack.models.core import Model
+from singletrack.models.core import Model, ModelInfo
 
-__all__ = ["CurveFrame", "spatial_model", "to_cartesian", "from_cartesian", "BODY_EXCLUDED"]
+__all__ = ["CurveFrame", "SpatialInfo", "spatial_model", "to_cartesian", "from_cartesian", "BODY_EXCLUDED"]
 
 BODY_EXCLUDED = ("X", "Y", "psi")
 
@@ -97,7 +97,7 @@ class CurveFrame:
 
 
 def _check_invariance(model: Model, ix: dict[str, int]) -> None:
-    x, u, p = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu), ca.SX.sym("p", model.np)
+    x, u, p = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu), ca.SX.sym("p", model.n_p)
     f = model.f(x, u, p)
     pose = ca.vertcat(x[ix["X"]], x[ix["Y"]], x[ix["psi"]])
     body = [i for i in range(model.nx) if i not in ix.values()]
@@ -139,8 +139,8 @@ def spatial_model(model: Model, frame: CurveFrame, *, name: str | None = None) -
         ``f = dz/dtau``.  Outputs: those of ``model`` evaluated in the path
         frame (``X = Y = 0``, ``psi = e_psi``: outputs that depend on the
         absolute pose are not meaningful), plus ``s_dot`` (m/s), ``tau_dot``
-        (1/s) and ``one_minus_kappa_en`` (1).  ``metadata`` keeps
-        ``base_model``, ``frame`` and the base metadata.
+        (1/s) and ``one_minus_kappa_en`` (1).  ``info`` is a
+        `SpatialInfo` with ``base_model``, ``frame`` and the base model's info.
     """
     names = list(model.state_names)
     missing = [n for n in BODY_EXCLUDED if n not in names]
@@ -151,7 +151,7 @@ def spatial_model(model: Model, frame: CurveFrame, *, name: str | None = None) -
     body = [n for n in names if n not in BODY_EXCLUDED]
     nb = len(body)
     z = ca.SX.sym("z", nb + 4)
-    u, p = ca.SX.sym("u", model.nu), ca.SX.sym("p", model.np)
+    u, p = ca.SX.sym("u", model.nu), ca.SX.sym("p", model.n_p)
     e_n, e_psi, tau = z[0], z[1], z[nb + 3]
     xb = {n: z[2 + i] for i, n in enumerate(body)}
     x_path = ca.vertcat(*[0.0 if n in ("X", "Y") else e_psi if n == "psi" else xb[n] for n in names])
@@ -180,8 +180,33 @@ def spatial_model(model: Model, frame: CurveFrame, *, name: str | None = None) -
         state_bounds=([-math.inf, -math.inf, *[lo[n] for n in body], -math.inf, -math.inf],
                       [math.inf, math.inf, *[hi[n] for n in body], math.inf, math.inf]),
         control_bounds=(list(model.u.lower), list(model.u.upper)),
-        outputs=outs, metadata=dict(model.metadata, base_model=model, frame=frame, independent_variable="tau"),
+        outputs=outs, info=SpatialInfo(params=model.info.params, equation=model.info.equation, base=model.info,
+                                      base_model=model, frame=frame),
     )
+
+
+@dataclass(frozen=True)
+class SpatialInfo(ModelInfo):
+    """`ModelInfo` of a model in curvilinear coordinates (`spatial_model`).
+
+    Attributes
+    ----------
+    base_model : Model
+        The Cartesian model it was built from; ``base`` is that model's info.
+    frame : CurveFrame
+        The reference curve; the independent variable is its parameter ``tau``.
+    """
+
+    base_model: Model | None = None
+    frame: "CurveFrame | None" = None
+
+
+def _spatial_info(spatial: Model) -> SpatialInfo:
+    info = spatial.info if isinstance(spatial, Model) else None
+    if not isinstance(info, SpatialInfo):
+        raise ConfigError(f"model {getattr(spatial, 'name', spatial)!r} is not a spatial_model(); "
+                          "accepted: the result of singletrack.ocp.spatial.spatial_model")
+    return info
 
 
 def to_cartesian(spatial: Model, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -197,11 +222,11 @@ def to_cartesian(spatial: Model, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     Returns
     -------
     x : numpy.ndarray, shape (M, n_x)
-        States of ``spatial.metadata["base_model"]``.
+        States of ``spatial.info.base_model``.
     t : numpy.ndarray, shape (M,)
         Times, s.
     """
-    base, frame = spatial.metadata["base_model"], spatial.metadata["frame"]
+    base, frame = _spatial_info(spatial).base_model, _spatial_info(spatial).frame
     z = np.atleast_2d(np.asarray(z, dtype=float))
     zi = spatial.x.index
     fr = frame.evaluate(z[:, zi("tau")])
@@ -225,7 +250,7 @@ def from_cartesian(spatial: Model, x: np.ndarray, tau: np.ndarray, t: np.ndarray
     ``tau`` must be the foot-point parameter of each ``(X, Y)`` (the
     tangential offset is discarded); ``e_psi`` is wrapped to ``(-pi, pi]``.
     """
-    base, frame = spatial.metadata["base_model"], spatial.metadata["frame"]
+    base, frame = _spatial_info(spatial).base_model, _spatial_info(spatial).frame
     x = np.atleast_2d(np.asarray(x, dtype=float))
     tau, t = np.asarray(tau, dtype=float).ravel(), np.asarray(t, dtype=float).ravel()
     if not (tau.size == t.size == x.shape[0]):

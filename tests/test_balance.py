@@ -68,7 +68,7 @@ def test_rider_bicycle_energy_and_printed_terms():
         x = RNG.normal(size=4) * 0.3
         assert abs(_lie(m, "energy", x, [0.0, 0.0])) < 1e-9  # Lagrangian system without inputs: dE/dt = 0
         out = m.outputs(x, [0.0, 0.0])
-        q = m.metadata["params"]
+        q = m.info.params
         M, s13, c13 = q.m + q.m_h, math.sin(x[0] - x[2]), math.cos(x[0] - x[2])
         Mx = q.m + q.m_h * s13**2
         f2 = ((math.sin(x[2]) - math.sin(x[0]) * c13) * M * q.g * q.h_b

@@ -63,7 +63,7 @@ def test_steady_turn_roll_sign_matches_the_model():
 
     m = motorcycle(tire="smooth")
     st = steady_turn(m, 6.0, 0.1)
-    kappa = 0.1 / float(m.metadata["params"].l)
+    kappa = 0.1 / float(m.info.params.l)
     assert math.copysign(1.0, st.phi_b) == math.copysign(1.0, math.atan(36.0 * kappa / 9.81))
     # and its magnitude within 10 % (the point-mass formula ignores the CoM height's and tire's effects)
     assert st.phi_b == pytest.approx(math.atan(36.0 * kappa / 9.81), rel=0.1)
