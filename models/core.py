@@ -24,6 +24,7 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
+from singletrack._validate import integer, one_of, positive
 from singletrack.errors import ConfigError, ModelError
 
 __all__ = ["Variable", "VariableSet", "Mirror", "IntegratorOptions", "ModelInfo", "Model", "rk4"]
@@ -82,9 +83,9 @@ class ModelInfo:
 
     params: object = None
     equation: str = ""
-    base: "ModelInfo | None" = None
+    base: ModelInfo | None = None
 
-    def find(self, kind: type) -> "ModelInfo | None":
+    def find(self, kind: type) -> ModelInfo | None:
         """This info or the nearest ``base`` that is an instance of ``kind``; None if there is none."""
         info: ModelInfo | None = self
         while info is not None:
@@ -254,14 +255,11 @@ class IntegratorOptions:
     max_num_steps: int = 100000
 
     def __post_init__(self) -> None:
-        if self.method not in ("rk4", "cvodes", "idas"):
-            raise ConfigError(f"IntegratorOptions.method = {self.method!r}; accepted: 'rk4', 'cvodes', 'idas'")
-        if int(self.substeps) != self.substeps or self.substeps < 1:
-            raise ConfigError(f"IntegratorOptions.substeps = {self.substeps!r}; accepted: integer >= 1")
+        one_of("IntegratorOptions.method", self.method, ("rk4", "cvodes", "idas"))
+        integer("IntegratorOptions.substeps", self.substeps, minimum=1)
+        integer("IntegratorOptions.max_num_steps", self.max_num_steps, minimum=1)
         for name in ("abstol", "reltol"):
-            val = getattr(self, name)
-            if not (val > 0 and math.isfinite(val)):
-                raise ConfigError(f"IntegratorOptions.{name} = {val!r}; accepted: finite > 0")
+            positive(f"IntegratorOptions.{name}", getattr(self, name))
 
 
 def _as_list(value, n: int, label: str, default):
@@ -359,7 +357,7 @@ class Model:
         outputs: Mapping[str, tuple[ca.SX, str]] | None = None,
         mirror: Mirror | None = None,
         info: ModelInfo | None = None,
-    ) -> "Model":
+    ) -> Model:
         """Build a `Model` from CasADi SX symbols.
 
         Parameters
@@ -415,7 +413,7 @@ class Model:
                 raise ModelError("Model.from_casadi: p must be a purely symbolic casadi.SX")
             if parameter_names is None or p_default is None:
                 raise ModelError("Model.from_casadi: parameter_names and p_default are required with p")
-        nx, nu, npar = x.numel(), u.numel(), p.numel()
+        nx, nu = x.numel(), u.numel()
         sl, su = state_bounds if state_bounds is not None else (None, None)
         cl, cu = control_bounds if control_bounds is not None else (None, None)
         xs = VariableSet("state", x, state_names, state_units, _as_list(sl, nx, "state lower", -math.inf),
@@ -484,7 +482,8 @@ class Model:
         pb, bp = self._batch(self.p_default if p is None else p, self.n_p, "p")
         sizes = {s.shape[0] for s in (xb, ub, pb)} - {1}
         if len(sizes) > 1:
-            raise ModelError(f"{self.name}: batch sizes of x, u, p disagree: {xb.shape[0]}, {ub.shape[0]}, {pb.shape[0]}")
+            raise ModelError(f"{self.name}: batch sizes of x, u, p disagree: "
+                             f"{xb.shape[0]}, {ub.shape[0]}, {pb.shape[0]}")
         return xb, ub, pb, (bx or bu or bp), (sizes.pop() if sizes else 1)
 
     def rhs(self, x, u, p=None) -> np.ndarray:
@@ -552,8 +551,7 @@ class Model:
             ``F(x, u, p) -> x_next``; works on numeric and symbolic (MX) arguments.
         """
         options = options or IntegratorOptions()
-        if not (dt > 0 and math.isfinite(dt)):
-            raise ConfigError(f"discretize: dt = {dt!r}; accepted: finite > 0")
+        positive("discretize: dt", dt, unit="s")
         x, u, p = self.x.sym, self.u.sym, self.p.sym
         if options.method == "rk4":
             xk = rk4(lambda z: self.f(z, u, p), x, dt, options.substeps)

@@ -29,7 +29,7 @@ from typing import Literal
 
 import casadi as ca
 
-from singletrack.errors import ConfigError
+from singletrack._validate import in_range, one_of, positive
 from singletrack.models.core import Mirror, Model, ModelInfo
 from singletrack.models.params import BikebotParams, load_params
 
@@ -59,11 +59,8 @@ class GyroAssumptions:
 
     def __post_init__(self) -> None:
         for k in ("I_wy", "omega_s", "u_w_max"):
-            v = getattr(self, k)
-            if not (v > 0 and math.isfinite(v)):
-                raise ConfigError(f"GyroAssumptions.{k} = {v!r}; accepted: finite > 0")
-        if not 0 < self.s_w_max < 1:
-            raise ConfigError(f"GyroAssumptions.s_w_max = {self.s_w_max!r}; accepted: 0 < s_w_max < 1 (3.16)")
+            positive(f"GyroAssumptions.{k}", getattr(self, k))
+        in_range("GyroAssumptions.s_w_max", self.s_w_max, 0.0, 1.0, closed=(False, False))  # sin(phi_w) of (3.16)
 
 
 @dataclass(frozen=True)
@@ -96,8 +93,7 @@ def gyro_bicycle(params: BikebotParams | None = None, form: Literal["torque", "v
         the roll momentum (3.18) (kg m^2/s; velocity and torque forms), and
         ``I_s`` (kg m^2). Mirror: every variable flips sign.
     """
-    if form not in ("torque", "velocity", "simplified"):
-        raise ConfigError(f"gyro_bicycle: form = {form!r}; accepted: 'torque', 'velocity', 'simplified'")
+    one_of("gyro_bicycle: form", form, ("torque", "velocity", "simplified"))
     params = params or load_params("bikebot")
     p = ca.SX.sym("p", len(_PNAMES))
     m, I_x, I_wx, I_wz, I_wy, h_b, g, w_s = (p[i] for i in range(len(_PNAMES)))

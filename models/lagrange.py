@@ -107,7 +107,7 @@ def curvature(system: NonholonomicSystem) -> list[ca.SX]:
         ``C[l][i, j] = C^l_ij``.
     """
     A, r, s = system.A, system.r, system.s
-    n, k = r.numel(), s.numel()
+    k = s.numel()
     out = []
     for l in range(k):
         dAl_dr = ca.jacobian(A[l, :].T, r)  # [i, j] = dA^l_i / dr^j

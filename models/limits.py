@@ -120,6 +120,6 @@ class ActuatorLimits:
         out = np.clip(u, lo, hi)
         return out, out != u
 
-    def replace(self, **bounds: Sequence[float]) -> "ActuatorLimits":
+    def replace(self, **bounds: Sequence[float]) -> ActuatorLimits:
         """A copy with some limits set or changed by name."""
         return ActuatorLimits({**self.as_dict(), **bounds})

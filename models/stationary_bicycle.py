@@ -24,7 +24,7 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
-from singletrack.errors import ConfigError
+from singletrack._validate import one_of
 from singletrack.models.core import Mirror, Model, ModelInfo
 from singletrack.models.params import BikebotParams, load_params
 
@@ -97,8 +97,7 @@ def stationary_bicycle(params: BikebotParams | None = None,
         ``f2`` (1/s^2, 1/(rad s^2)) of (3.8) evaluated with the model's alpha,
         and ``delta_h_b`` (3.4), m. Mirror: every variable flips sign.
     """
-    if form not in ("exact", "simplified"):
-        raise ConfigError(f"stationary_bicycle: form = {form!r}; accepted: 'exact', 'simplified'")
+    one_of("stationary_bicycle: form", form, ("exact", "simplified"))
     params = params or load_params("bikebot")
     x = ca.SX.sym("x", 2)
     u = ca.SX.sym("u", 1)

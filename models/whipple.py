@@ -38,6 +38,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.optimize import brentq
 
+from singletrack._validate import integer, positive
 from singletrack.errors import ConfigError, ModelError
 
 __all__ = [
@@ -439,12 +440,9 @@ class WhippleBenchmark:
             If no weave (stabilizing) or capsize (destabilizing) crossing lies
             in ``[0, v_max]``.
         """
-        if not (isinstance(v_max, numbers.Real) and math.isfinite(v_max) and v_max > 0):
-            raise ConfigError(f"v_max = {v_max!r}; accepted: finite float > 0 (m/s)")
-        if isinstance(n_scan, bool) or not isinstance(n_scan, numbers.Integral) or n_scan < 3:
-            raise ConfigError(f"n_scan = {n_scan!r}; accepted: integer >= 3")
-        if not (isinstance(xtol, numbers.Real) and xtol > 0):
-            raise ConfigError(f"xtol = {xtol!r}; accepted: float > 0 (m/s)")
+        positive("v_max", v_max, unit="m/s")
+        integer("n_scan", n_scan, minimum=3)
+        positive("xtol", xtol, unit="m/s")
         grid = np.linspace(0.0, float(v_max), int(n_scan))
         parts = np.array([self._mode_parts(v) for v in grid])
         found = []

@@ -8,6 +8,7 @@ from types import SimpleNamespace
 
 import casadi as ca
 
+from singletrack._validate import finite, nonnegative
 from singletrack.errors import ConfigError
 from singletrack.models import tires
 from singletrack.models.ch2_motorcycle.equations import derive_equations, param_symbols
@@ -269,10 +270,8 @@ def split_braking_traction(
     (front, rear) : tuple of float
         SAE forces on the vehicle, N; ``front <= 0``.
     """
-    if not math.isfinite(force_total):
-        raise ConfigError(f"split_braking_traction: force_total = {force_total!r}; accepted: finite")
-    if not (front_capacity >= 0 and math.isfinite(front_capacity)):
-        raise ConfigError(f"split_braking_traction: front_capacity = {front_capacity!r}; accepted: finite >= 0")
+    finite("split_braking_traction: force_total", force_total, unit="N")
+    nonnegative("split_braking_traction: front_capacity", front_capacity, unit="N")
     if force_total >= 0:
         return 0.0, float(force_total)
     front = -min(-force_total, front_capacity)

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Literal
 
-from singletrack._validate import positive
+from singletrack._validate import one_of, positive
 from singletrack.errors import ConfigError
 from singletrack.models.core import Model, ModelInfo
 from singletrack.models.limits import ActuatorLimits
@@ -75,12 +74,9 @@ class MotorcycleOptions:
     load_transfer: bool = True
 
     def __post_init__(self) -> None:
-        if self.tire not in TIRE_KINDS:
-            raise ConfigError(f"MotorcycleOptions.tire = {self.tire!r}; accepted: {', '.join(map(repr, TIRE_KINDS))}")
-        if not (self.sharpness > 0 and math.isfinite(self.sharpness)):
-            raise ConfigError(f"MotorcycleOptions.sharpness = {self.sharpness!r}; accepted: finite > 0")
-        if not (self.v_eps > 0 and math.isfinite(self.v_eps)):
-            raise ConfigError(f"MotorcycleOptions.v_eps = {self.v_eps!r} m/s; accepted: finite > 0")
+        one_of("MotorcycleOptions.tire", self.tire, TIRE_KINDS)
+        positive("MotorcycleOptions.sharpness", self.sharpness)
+        positive("MotorcycleOptions.v_eps", self.v_eps, unit="m/s")
 
     @property
     def coupled(self) -> bool:

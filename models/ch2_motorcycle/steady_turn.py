@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from singletrack._validate import finite, positive
 from singletrack.errors import ConfigError
 from singletrack.models.ch2_motorcycle.options import STATE_NAMES
 from singletrack.models.core import Model
@@ -89,10 +90,8 @@ def steady_turn(model: Model, v_rx: float, sigma: float, p=None, *, lambda_fs: f
     """
     from singletrack.errors import SolverError
 
-    if not (v_rx > 0 and math.isfinite(v_rx)):
-        raise ConfigError(f"steady_turn: v_rx = {v_rx!r} m/s; accepted: finite > 0")
-    if not math.isfinite(sigma):
-        raise ConfigError(f"steady_turn: sigma = {sigma!r}; accepted: finite")
+    positive("steady_turn: v_rx", v_rx, unit="m/s")
+    finite("steady_turn: sigma", sigma)
     ix = {n: i for i, n in enumerate(model.state_names)}
     pv = model.p_default if p is None else np.asarray(p, dtype=float)
     z = ca.SX.sym("z", 3)

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from singletrack.errors import ConfigError
+from singletrack._validate import finite, positive
 from singletrack.models.params import RiderBicycleParams, RiderSensingParams, load_params
 
 
@@ -46,12 +46,9 @@ class Ch5Assumptions:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            v = getattr(self, f.name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v)):
-                raise ConfigError(f"Ch5Assumptions.{f.name} = {v!r}; accepted: a finite number")
+            finite(f"Ch5Assumptions.{f.name}", getattr(self, f.name))
         for name in ("h", "d_x", "tau_b", "sigma_b"):
-            if getattr(self, name) <= 0:
-                raise ConfigError(f"Ch5Assumptions.{name} = {getattr(self, name)!r}; accepted: > 0")
+            positive(f"Ch5Assumptions.{name}", getattr(self, name))
 
 
 #: Order of the CasADi parameter vector ``p`` of every symbolic function here.
@@ -81,9 +78,7 @@ class Ch5Params:
 
     def __post_init__(self) -> None:
         for name in ("m_h", "h_h"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ConfigError(f"Ch5Params.{name} = {v!r}; accepted: a finite number > 0")
+            positive(f"Ch5Params.{name}", getattr(self, name))
 
     def vector(self) -> np.ndarray:
         """Parameter vector in :data:`PARAM_NAMES` order, SI units, shape (22,)."""
