@@ -32,6 +32,7 @@ import casadi as ca
 import numpy as np
 import xarray as xr
 
+from singletrack._validate import integer, nonnegative, one_of, positive
 from singletrack.errors import ConfigError
 from singletrack.models import rider_ch5 as rc
 
@@ -81,16 +82,14 @@ class NoiseLevels:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            v = getattr(self, f.name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ConfigError(f"NoiseLevels.{f.name} = {v!r}; accepted: a finite number >= 0")
+            nonnegative(f"NoiseLevels.{f.name}", getattr(self, f.name))
 
-    def scaled(self, k: float, names: tuple[str, ...]) -> "NoiseLevels":
+    def scaled(self, k: float, names: tuple[str, ...]) -> NoiseLevels:
         """Copy with the named levels multiplied by ``k``."""
         return replace(self, **{n: getattr(self, n) * k for n in names})
 
     @classmethod
-    def for_scenario(cls, scenario: str) -> "NoiseLevels":
+    def for_scenario(cls, scenario: str) -> NoiseLevels:
         """Indoor levels; outdoor triples the vibration-driven ones (brick pavement, Sec. 5.2)."""
         base = cls()
         if scenario == "outdoor":
@@ -146,14 +145,10 @@ class RideOptions:
     seat_lateral: Literal["model", "newton"] = "model"
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.unmodeled_torque) and self.unmodeled_torque >= 0):
-            raise ConfigError(f"RideOptions.unmodeled_torque = {self.unmodeled_torque!r}; accepted: finite >= 0")
-        if self.seat_lateral not in ("model", "newton"):
-            raise ConfigError(f"RideOptions.seat_lateral = {self.seat_lateral!r}; accepted: 'model', 'newton'")
+        nonnegative("RideOptions.unmodeled_torque", self.unmodeled_torque, unit="N m")
+        one_of("RideOptions.seat_lateral", self.seat_lateral, ("model", "newton"))
         for name in ("duration", "rate", "radius", "v_indoor", "v_max"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ConfigError(f"RideOptions.{name} = {v!r}; accepted: finite > 0")
+            positive(f"RideOptions.{name}", getattr(self, name))
         if not (0 < self.theta0 < math.pi):
             raise ConfigError(f"RideOptions.theta0 = {self.theta0!r}; accepted: (0, pi) rad")
 
@@ -168,10 +163,8 @@ _STYLE = {
 
 
 def _check(scenario: str, style: str) -> None:
-    if scenario not in SCENARIOS:
-        raise ConfigError(f"scenario = {scenario!r}; accepted: {list(SCENARIOS)}")
-    if style not in STYLES:
-        raise ConfigError(f"style = {style!r}; accepted: {list(STYLES)}")
+    one_of("scenario", scenario, SCENARIOS)
+    one_of("style", style, STYLES)
 
 
 def _sines(t, rng, amp, band, n=4):
@@ -285,8 +278,7 @@ def synthetic_ride(scenario: str, style: str, seed: int = 0, *, params: rc.Ch5Pa
     the text's ``phi_b'' = 0`` in (5.7)-(5.8) and the deviation from level shoulders (5.17).
     """
     _check(scenario, style)
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ConfigError(f"seed = {seed!r}; accepted: an integer >= 0")
+    integer("seed", seed, minimum=0)
     params = params or rc.ch5_params()
     noise = noise or NoiseLevels.for_scenario(scenario)
     o = options or RideOptions()

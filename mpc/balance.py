@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from singletrack._validate import positive
 from singletrack.errors import ConfigError
 from singletrack.models.core import Model
 from singletrack.models.stationary_bicycle import ALPHA_SIMPLIFIED, PHI_G_MAX
@@ -27,11 +28,6 @@ from singletrack.mpc.ndob import DisturbanceObserver, NDOBOptions
 
 __all__ = ["SMCOptions", "SlidingModeSteering", "GyroOptions", "GyroEnergyShaping", "HSMCOptions",
            "HierarchicalSMC"]
-
-
-def _positive(cls: str, name: str, value: float) -> None:
-    if not (math.isfinite(value) and value > 0):
-        raise ConfigError(f"{cls}.{name} = {value!r}; accepted: finite > 0")
 
 
 def _sat(v, lim):
@@ -48,7 +44,7 @@ class SMCOptions:
 
     def __post_init__(self) -> None:
         for k in ("K", "lam", "phi_g_max"):
-            _positive("SMCOptions", k, getattr(self, k))
+            positive(f"SMCOptions.{k}", getattr(self, k))
 
 
 class SlidingModeSteering:
@@ -108,7 +104,7 @@ class GyroOptions:
 
     def __post_init__(self) -> None:
         for k in ("b", "k1", "k2"):
-            _positive("GyroOptions", k, getattr(self, k))
+            positive(f"GyroOptions.{k}", getattr(self, k))
         if not (math.isfinite(self.phi_d) and 0 <= self.phi_d < math.pi / 2):
             raise ConfigError(f"GyroOptions.phi_d = {self.phi_d!r}; accepted: 0 <= phi_d < pi/2")
 
@@ -202,7 +198,7 @@ class HSMCOptions:
 
     def __post_init__(self) -> None:
         for k in ("c1", "c2", "lam0", "K"):
-            _positive("HSMCOptions", k, getattr(self, k))
+            positive(f"HSMCOptions.{k}", getattr(self, k))
 
 
 class HierarchicalSMC:

@@ -31,14 +31,13 @@ Schemes
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Literal
 
 import casadi as ca
 import numpy as np
 
-from singletrack.errors import ConfigError
+from singletrack._validate import integer, one_of, positive
 
 __all__ = ["TranscriptionOptions", "IntervalScheme", "build_interval", "collocation_coefficients"]
 
@@ -71,18 +70,12 @@ class TranscriptionOptions:
     reltol: float = 1e-10
 
     def __post_init__(self) -> None:
-        if self.method not in _METHODS:
-            raise ConfigError(f"TranscriptionOptions.method = {self.method!r}; accepted: {', '.join(map(repr, _METHODS))}")
-        if int(self.degree) != self.degree or not 1 <= self.degree <= 9:
-            raise ConfigError(f"TranscriptionOptions.degree = {self.degree!r}; accepted: integer in 1..9")
-        if self.integrator not in ("rk4", "cvodes"):
-            raise ConfigError(f"TranscriptionOptions.integrator = {self.integrator!r}; accepted: 'rk4', 'cvodes'")
-        if int(self.substeps) != self.substeps or self.substeps < 1:
-            raise ConfigError(f"TranscriptionOptions.substeps = {self.substeps!r}; accepted: integer >= 1")
+        one_of("TranscriptionOptions.method", self.method, _METHODS)
+        integer("TranscriptionOptions.degree", self.degree, minimum=1, maximum=9)
+        one_of("TranscriptionOptions.integrator", self.integrator, ("rk4", "cvodes"))
+        integer("TranscriptionOptions.substeps", self.substeps, minimum=1)
         for name in ("abstol", "reltol"):
-            v = getattr(self, name)
-            if not (v > 0 and math.isfinite(v)):
-                raise ConfigError(f"TranscriptionOptions.{name} = {v!r}; accepted: finite > 0")
+            positive(f"TranscriptionOptions.{name}", getattr(self, name))
 
     @property
     def label(self) -> str:
