@@ -71,7 +71,7 @@ def test_solve_report_protocol_is_structural():
 
 
 def test_rk4_on_a_linear_ode_is_the_fourth_order_taylor_polynomial():
-    # For xdot = a x one RK4 step multiplies x by sum_{k<=4} (a h)^k / k! exactly: the stability function of classical RK4.
+    # For xdot = a x one RK4 step multiplies x by sum_{k<=4} (a h)^k / k! exactly (RK4's stability function).
     a, h = -1.7, 0.3
     z = a * h
     expected = sum(z**k / math.factorial(k) for k in range(5))
