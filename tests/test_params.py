@@ -20,7 +20,6 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from singletrack.errors import ConfigError
-from singletrack.models import params as P
 from singletrack.models.params import (
     BeamSpringParams,
     BikebotParams,
@@ -32,6 +31,7 @@ from singletrack.models.params import (
     load_params,
     motorcycle_params,
 )
+from singletrack.models.params import loader as P
 
 DEG = math.pi / 180.0
 # Conversion of a table value to SI is a product of two doubles; 1e-12 relative
