@@ -13,8 +13,15 @@ from pathlib import Path
 
 import numpy as np
 
-from singletrack.analysis.doa import (estimate_region, gyro_closed_loop, rider_closed_loop, simulate_batch,
-                                      smc_closed_loop, van_der_pol, van_der_pol_true_area)
+from singletrack.analysis.doa import (
+    estimate_region,
+    gyro_closed_loop,
+    rider_closed_loop,
+    simulate_batch,
+    smc_closed_loop,
+    van_der_pol,
+    van_der_pol_true_area,
+)
 from singletrack.models.stationary_bicycle import phi_b_max_static, stationary_bicycle
 from singletrack.mpc.balance import HSMCOptions
 
@@ -39,7 +46,10 @@ def sampling_baselines(out: dict) -> None:
     for x in few:
         simulate_batch(vdp, x[None, :], 12.0, 0.02)
     one = few.shape[0] / (time.perf_counter() - t)
-    rhs = lambda _t, x: np.array(vdp.f(x)).ravel()
+
+    def rhs(_t, x):
+        return np.array(vdp.f(x)).ravel()
+
     t = time.perf_counter()
     for x in few:
         solve_ivp(rhs, (0, 12.0), x, rtol=1e-6, atol=1e-9)
@@ -60,7 +70,7 @@ def main() -> dict:
     sampling_baselines(out)
     for n in (10000, 40000):
         r = estimate_region(van_der_pol(), "sampling", n=n, t_final=12.0, dt=0.02, tol=0.05)
-        out[f"vdp_sampling_{n}"] = {"area": r.area, "ratio": r.area / A, "wall_time_s": r.wall_time_s,
+        out[f"vdp_sampling_{n}"] = {"area": r.area, "ratio": r.area / A, "wall_time_s": r.solve_time_s,
                                     "samples_per_second": r.statistics["samples_per_second"],
                                     "area_ci95": r.statistics["area_ci95"]}
     ref = estimate_region(van_der_pol(), "sampling", n=200 * 200, t_final=12.0, dt=0.02, tol=0.05)
@@ -73,7 +83,7 @@ def main() -> dict:
         ins = r.contains(P)
         XT = simulate_batch(van_der_pol(), P[ins], 12.0, 0.02)
         out[f"vdp_sos_deg{d}"] = {"area": r.area, "ratio": r.area / A, "certified": r.certified,
-                                  "wall_time_s": wall, "wall_time_over_sampling_40000": wall / ref.wall_time_s,
+                                  "wall_time_s": wall, "wall_time_over_sampling_40000": wall / ref.solve_time_s,
                                   "rho_history": r.statistics["rho_history"],
                                   "checks": r.statistics["checks"],
                                   "certified_points_not_converging": int((np.max(np.abs(XT), axis=1) >= 0.05).sum()),
@@ -91,7 +101,7 @@ def main() -> dict:
             ins = r.contains(P)
             XT = simulate_batch(cl, P[ins], 8.0, 2e-3)
             out[f"bicycle_{form}_sos_deg{d}"] = {
-                "area": r.area, "certified": r.certified, "wall_time_s": r.wall_time_s,
+                "area": r.area, "certified": r.certified, "wall_time_s": r.solve_time_s,
                 "ratio_to_sampled": r.area / s.area, "ratio_to_strip": r.area / a.area,
                 "sampled_area": s.area, "strip_area": a.area,
                 "certified_points": int(ins.sum()),
@@ -108,9 +118,10 @@ def main() -> dict:
     rb = estimate_region(cl, "reachability", n_rays=16, approach="bisection")
     out["reachability_16_rays"] = {"ocp_area": ro.area, "bisection_area": rb.area,
                                    "relative_difference": abs(ro.area - rb.area) / rb.area,
-                                   "max_radius_difference_deg": float(np.degrees(np.max(np.abs(ro.boundary - rb.boundary)[:, 0]))),
-                                   "ocp_wall_time_s": ro.wall_time_s, "bisection_wall_time_s": rb.wall_time_s,
-                                   "speedup_ocp_over_bisection": rb.wall_time_s / ro.wall_time_s,
+                                   "max_radius_difference_deg":
+                                       float(np.degrees(np.max(np.abs(ro.boundary - rb.boundary)[:, 0]))),
+                                   "ocp_wall_time_s": ro.solve_time_s, "bisection_wall_time_s": rb.solve_time_s,
+                                   "speedup_ocp_over_bisection": rb.solve_time_s / ro.solve_time_s,
                                    "ocp_statuses": ro.statistics["statuses"]}
     # ---- gyro bicycle (orbit) and rider bicycle sampled DOAs
     for form in ("simplified", "velocity"):
@@ -118,7 +129,7 @@ def main() -> dict:
         out[f"gyro_{form}_sampling"] = {"fraction_of_box": r.statistics["fraction"],
                                         "fraction_ci95": r.statistics["fraction_ci95"], "volume": r.area,
                                         "box": [6.0, 0.2, 0.8], "box_units": ["deg", "rad/s", "1"],
-                                        "wall_time_s": r.wall_time_s,
+                                        "wall_time_s": r.solve_time_s,
                                         "samples_per_second": r.statistics["samples_per_second"]}
     for label, o in (("ndob_fixed_lambda", HSMCOptions(gamma=3.0, switching=False)),
                      ("no_ndob_fixed_lambda", HSMCOptions(gamma=None, switching=False)),
@@ -126,7 +137,7 @@ def main() -> dict:
         r = estimate_region(rider_closed_loop(o), "sampling", n=6**4, t_final=15.0, dt=5e-3, tol=1e-3)
         out[f"rider_{label}_sampling"] = {"fraction_of_box": r.statistics["fraction"],
                                           "fraction_ci95": r.statistics["fraction_ci95"], "volume": r.area,
-                                          "box": [0.4, 1.0, 0.2, 1.0], "wall_time_s": r.wall_time_s,
+                                          "box": [0.4, 1.0, 0.2, 1.0], "wall_time_s": r.solve_time_s,
                                           "samples_per_second": r.statistics["samples_per_second"]}
     # ---- the text's numbers
     m = stationary_bicycle(form="simplified")

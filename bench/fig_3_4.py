@@ -39,7 +39,7 @@ def main() -> dict:
                         "sampled_fraction_in_maximal": float((ins & inr).sum() / max(ins.sum(), 1)),
                         "certified_points_outside_sampled": int((inc & ~ins).sum()),
                         "certified_points": int(inc.sum()),
-                        "sampling_wall_time_s": s.wall_time_s, "sos_wall_time_s": c.wall_time_s,
+                        "sampling_wall_time_s": s.solve_time_s, "sos_wall_time_s": c.solve_time_s,
                         "samples_per_second": s.statistics["samples_per_second"]}
         ax = fig.add_subplot(1, 3, i + 1)
         d = np.degrees(P)
@@ -53,7 +53,7 @@ def main() -> dict:
         ax.set_ylabel("dphi_b (deg/s)")
         if i == 0:
             ax.legend(loc="upper right", fontsize=7, markerscale=8)
-    out["reachability_wall_time_s"] = reach.wall_time_s
+    out["reachability_wall_time_s"] = reach.solve_time_s
     out["reachability_statuses"] = reach.statistics.get("statuses")
     save_figure(fig, ROOT / "results" / "figures" / "fig_3_4.png")
     (ROOT / "bench" / "results").mkdir(exist_ok=True)

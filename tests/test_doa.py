@@ -5,8 +5,13 @@ import math
 import numpy as np
 import pytest
 
-from singletrack.analysis.doa import (estimate_region, simulate_batch, smc_closed_loop, van_der_pol,
-                                      van_der_pol_true_area)
+from singletrack.analysis.doa import (
+    estimate_region,
+    simulate_batch,
+    smc_closed_loop,
+    van_der_pol,
+    van_der_pol_true_area,
+)
 from singletrack.errors import ConfigError, ModelError
 
 
@@ -55,7 +60,8 @@ def test_vdp_sos_degree4_certifies_75_percent(vdp_true):
 
 def test_sos_certificate_check_rejects_a_false_claim():
     # x^4 - x^2 y^2 ... : the Motzkin-free simple case p = x1^2 - x2^2 is not PSD: the check must fail
-    from singletrack.analysis.doa import _check_gram, _monomials
+    from singletrack.analysis.doa.polynomial import monomials as _monomials
+    from singletrack.analysis.doa.sos import check_gram as _check_gram
     z = _monomials(2, 1, 1)
     pairs = {}
     for i in range(2):
