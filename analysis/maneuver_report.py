@@ -364,7 +364,7 @@ def write_report(name: str, res: OCPResult, model: Model, out, options: Maneuver
 def _edges_xy(name: str, corridor: float) -> list[np.ndarray]:
     """Boundaries of the admissible region of the rear contact: the corridor edges, or the cone edges, (M, 2) each."""
     if name == "lane-change":
-        from singletrack.ocp.lane_change import LaneChange
+        from singletrack.ocp.maneuvers import LaneChange
 
         lc = LaneChange()
         X = np.linspace(0.0, lc.length, 600)

@@ -29,8 +29,10 @@ from singletrack.analysis.io import save_dataset, save_json
 from singletrack.analysis.plots import save_figure
 from singletrack.errors import ConfigError
 from singletrack.ocp import paths
-from singletrack.ocp.topp import PolygonOptions, TOPPProblem, TOPPProfile, TOPPStatus, _Compiled, solve_topp
-from singletrack.ocp.topp_constraints import motorcycle_limits, point_mass_constraints
+from singletrack.ocp.topp import PolygonOptions, TOPPProblem, TOPPProfile, solve_topp
+from singletrack.ocp.topp.compiled import CompiledStages
+from singletrack.ocp.topp.constraints import motorcycle_limits, point_mass_constraints
+from singletrack.status import SolveStatus
 
 __all__ = ["PATHS", "named_path", "build_problem", "profile_dataset", "write_report", "topp_cli",
            "add_topp_arguments"]
@@ -72,7 +74,7 @@ def build_problem(path_name: str, model: str, mu: float | None, grid: int, start
 
 def profile_dataset(problem: TOPPProblem, prof: TOPPProfile) -> xr.Dataset:
     """The profile as a labelled dataset on ``s`` (units in attributes)."""
-    mvc, _ = _Compiled.of(problem.stages).mvc()
+    mvc, _ = CompiledStages.of(problem.stages).mvc()
     xy = problem.path.position(problem.s)
     data = {
         "v": (prof.v, "m/s", "speed"),
@@ -90,7 +92,7 @@ def profile_dataset(problem: TOPPProblem, prof: TOPPProfile) -> xr.Dataset:
     for j, name in enumerate(prof.constraint_names):
         ds[f"active_{name}"] = ("s", prof.active[j].astype(np.int8), {"units": "1", "long_name": f"{name} binds"})
     ds.attrs.update(lap_time_s=prof.lap_time, method=prof.method, status=prof.status.value,
-                    solve_time_s=prof.solve_time, grid=problem.n, message=prof.message,
+                    solve_time_s=prof.solve_time_s, grid=problem.n, message=prof.message,
                     infeasible_index=-1 if prof.infeasible_index is None else prof.infeasible_index)
     return ds
 
@@ -156,7 +158,7 @@ def write_report(problem: TOPPProblem, prof: TOPPProfile, out: Path, *, path_nam
         "lap_time_s": prof.lap_time,
         "method": prof.method,
         "grid": problem.n,
-        "solve_time_s": prof.solve_time,
+        "solve_time_s": prof.solve_time_s,
         "status": prof.status.value,
         "infeasible_index": prof.infeasible_index,
         "message": prof.message,
@@ -210,9 +212,9 @@ def topp_cli(args) -> int:
     write_report(problem, prof, out, path_name=args.path, model=args.model, mu=args.mu, limits=limits)
     where = "" if prof.infeasible_index is None else f" (first infeasible grid point {prof.infeasible_index})"
     print(f"topp {args.path} {args.model} {prof.method} N={problem.n}: {prof.status.value}{where}; "
-          f"lap time {prof.lap_time:.4f} s, v_max {prof.v.max():.3f} m/s, solve {1e3 * prof.solve_time:.2f} ms "
+          f"lap time {prof.lap_time:.4f} s, v_max {prof.v.max():.3f} m/s, solve {1e3 * prof.solve_time_s:.2f} ms "
           f"-> {out}")
-    return 0 if prof.status is TOPPStatus.OPTIMAL else 1
+    return 0 if prof.status is SolveStatus.OPTIMAL else 1
 
 
 if __name__ == "__main__":  # pragma: no cover

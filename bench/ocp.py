@@ -43,7 +43,8 @@ import casadi as ca
 import numpy as np
 
 from singletrack.ocp.maneuvers import ManeuverOptions, build_maneuver, run_maneuver, spatial_guess, time_domain_lap
-from singletrack.ocp.ocp import InitialGuess, solver_available
+from singletrack.ocp.ocp import InitialGuess
+from singletrack.ocp.solvers import solver_available
 
 NAME = "agile-eight-laptime"
 WALL_CAP_S = 300.0  # per Ipopt solve (Ipopt's max_wall_time)
@@ -182,7 +183,8 @@ def _write(rows: list, Ns: list, partial: bool) -> dict:
             ratios[f"N={N} fatrop vs ipopt lap time, relative"] = abs(fa[0]["lap_time_s"] - ip[0]["lap_time_s"]) \
                 / ip[0]["lap_time_s"]
             if "cost" in ip[0] and "cost" in fa[0]:
-                ratios[f"N={N} fatrop vs ipopt cost, relative"] = abs(fa[0]["cost"] - ip[0]["cost"]) / abs(ip[0]["cost"])
+                ratios[f"N={N} fatrop vs ipopt cost, relative"] = abs(fa[0]["cost"] - ip[0]["cost"]) \
+                    / abs(ip[0]["cost"])
             ratios[f"N={N} both converged"] = bool(ip[0]["success"] and fa[0]["success"])
             ratios[f"N={N} ipopt/fatrop time per iteration"] = ip[0]["time_per_iteration_s"] \
                 / fa[0]["time_per_iteration_s"]
@@ -191,8 +193,8 @@ def _write(rows: list, Ns: list, partial: bool) -> dict:
             ratios[f"N={N} opti-naive/ipopt time per iteration"] = op[0]["time_per_iteration_s"] \
                 / ip[0]["time_per_iteration_s"]
     out = {"maneuver": NAME, "partial": partial, "wall_cap_s": WALL_CAP_S, "opti_wall_cap_s": OPTI_WALL_CAP_S,
-           "fatrop_max_iter": FATROP_MAX_ITER, "child_timeout_s": CHILD_TIMEOUT_S, "load_average": list(os.getloadavg()), "rows": rows,
-           "ratios": ratios, "casadi": ca.__version__}
+           "fatrop_max_iter": FATROP_MAX_ITER, "child_timeout_s": CHILD_TIMEOUT_S,
+           "load_average": list(os.getloadavg()), "rows": rows, "ratios": ratios, "casadi": ca.__version__}
     dest = Path(__file__).parent / "results" / "ocp.json"
     dest.parent.mkdir(exist_ok=True)
     tmp = dest.with_suffix(".json.tmp")

@@ -64,7 +64,8 @@ import numpy as np
 
 from singletrack.models.ch2_motorcycle import MotorcycleOptions, motorcycle
 from singletrack.models.core import Model
-from singletrack.ocp.ocp import OCP, InitialGuess, solver_available
+from singletrack.ocp.ocp import OCP, InitialGuess
+from singletrack.ocp.solvers import solver_available
 from singletrack.ocp.transcription import TranscriptionOptions
 
 TOL = 1e-8

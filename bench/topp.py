@@ -4,7 +4,7 @@ Problem: the "8" of eq. (2.66), point mass with the friction circle mu = 1,
 rest to rest.  Methods: ``reachability`` (ours, exact circle), ``reachability``
 on the same 16-gon toppra gets (apples to apples), ``toppra`` (16-gon,
 circumscribed; toppra 0.6 seidel) and ``socp`` (cvxpy + Clarabel, exact cones).
-Times are `TOPPProfile.solve_time` (the method call: compiling the stage data,
+Times are `TOPPProfile.solve_time_s` (the method call: compiling the stage data,
 the solver setup and the solve; the problem's curvature evaluation is
 excluded), best of ``repeats``.  Ratios are against toppra in the same process.
 
@@ -21,7 +21,7 @@ import numpy as np
 from singletrack.analysis.io import save_json
 from singletrack.ocp import paths
 from singletrack.ocp.topp import PolygonOptions, TOPPProblem, solve_topp
-from singletrack.ocp.topp_constraints import G, FrictionPolygon, point_mass_constraints
+from singletrack.ocp.topp.constraints import FrictionPolygon, G, point_mass_constraints
 
 GRIDS = (100, 1000, 10000)
 REPEATS = {100: 30, 1000: 15, 10000: 7}
@@ -30,7 +30,7 @@ SOCP_REPEATS = {100: 3, 1000: 2, 10000: 1}
 
 def best(problem, method, repeats, **kw):
     runs = [solve_topp(problem, method, **kw) for _ in range(repeats)]
-    return min(r.solve_time for r in runs), runs[0]
+    return min(r.solve_time_s for r in runs), runs[0]
 
 
 def main() -> dict:
@@ -72,7 +72,7 @@ def main() -> dict:
         "machine": platform.platform(),
         "rows": rows,
         "reachability_loglog_slope_1000_10000": slope,
-        "notes": "times are TOPPProfile.solve_time, best of repeats; toppra 0.6 seidel solver wrapper",
+        "notes": "times are TOPPProfile.solve_time_s, best of repeats; toppra 0.6 seidel solver wrapper",
     }
     print(f"reachability scaling exponent (N = 1000 -> 10000): {slope:.3f}")
     save_json(out, Path(__file__).resolve().parent / "results" / "topp.json")

@@ -1,9 +1,11 @@
 """Optimal control: paths, direct transcription, the OCP builder and its result, maneuvers, TOPP.
 
-OCP, InitialGuess, solver_available
+OCP, InitialGuess
     The direct-transcription builder (`singletrack.ocp.ocp`).
-OCPResult, Status
-    Its result (`singletrack.ocp.result`).
+solver_available
+    The NLP solvers it can use (`singletrack.ocp.solvers`).
+OCPResult
+    Its result (`singletrack.ocp.result`); its ``status`` is a `singletrack.status.SolveStatus`.
 TranscriptionOptions
     Radau collocation, Hermite-Simpson, multiple shooting (`singletrack.ocp.transcription`).
 TOPPProblem, solve_topp
@@ -13,10 +15,11 @@ run_maneuver, ManeuverOptions, MANEUVERS
 """
 
 from singletrack.ocp.maneuvers import MANEUVERS, ManeuverOptions, run_maneuver
-from singletrack.ocp.ocp import OCP, InitialGuess, solver_available
-from singletrack.ocp.result import OCPResult, Status
+from singletrack.ocp.ocp import OCP, InitialGuess
+from singletrack.ocp.result import OCPResult
+from singletrack.ocp.solvers import solver_available
 from singletrack.ocp.topp import TOPPProblem, solve_topp
 from singletrack.ocp.transcription import TranscriptionOptions
 
-__all__ = ["OCP", "InitialGuess", "solver_available", "OCPResult", "Status", "TranscriptionOptions",
+__all__ = ["OCP", "InitialGuess", "solver_available", "OCPResult", "TranscriptionOptions",
            "TOPPProblem", "solve_topp", "run_maneuver", "ManeuverOptions", "MANEUVERS"]

@@ -32,56 +32,18 @@ import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Literal
 
 import casadi as ca
 import numpy as np
 
 from singletrack.errors import ConfigError
 from singletrack.models.core import Model
-from singletrack.ocp.result import OCPResult, Status, status_from_stats
+from singletrack.ocp.result import OCPResult, status_from_stats
+from singletrack.ocp.solvers import FATROP_RETURN_FLAGS, SOLVERS, SolverName, fatrop_option_error
 from singletrack.ocp.transcription import TranscriptionOptions, build_interval
+from singletrack.status import SolveStatus
 
-__all__ = ["OCP", "InitialGuess", "SOLVERS", "solver_available"]
-
-SolverName = Literal["ipopt", "fatrop", "sqpmethod"]
-SOLVERS = ("ipopt", "fatrop", "sqpmethod")
-# FATROP's return flags (fatrop::IpSolverReturnFlag, CasADi stats["fatrop"]["return_flag"]) -> Status
-_FATROP_FLAGS = {
-    0: ("Success", Status.SOLVED), 1: ("MaxIterExceeded", Status.MAX_ITERATIONS),
-    2: ("StopAtTinyStep", Status.SOLVER_ERROR), 3: ("StopAtAcceptablePoint", Status.ACCEPTABLE),
-    4: ("LocalInfeasibility", Status.INFEASIBLE), 5: ("FeasiblePointFound", Status.SOLVER_ERROR),
-    6: ("DivergingIterates", Status.SOLVER_ERROR), 7: ("ErrorInStepComputation", Status.SOLVER_ERROR),
-    8: ("InvalidOption", Status.SOLVER_ERROR), 9: ("InternalError", Status.SOLVER_ERROR),
-}
-
-
-def _fatrop_option_error(options: Mapping) -> str | None:
-    """Why FATROP rejects ``options`` (None if it takes them).
-
-    The set of FATROP options depends on the FATROP version CasADi links
-    (CasADi 3.8 ships the 1.x rewrite, which dropped e.g. ``kappa_d`` and
-    ``warm_start_init_point`` and added ``tiny_step_tol``); CasADi only
-    checks the names when the solver runs, so they are tried on a 2-variable
-    NLP (milliseconds) before the OCP's solver is built.
-    """
-    x = ca.MX.sym("x", 2)
-    probe = ca.nlpsol("fatrop_option_probe", "fatrop", {"x": x, "f": ca.sumsqr(x), "g": x[0] + x[1]},
-                      {"fatrop": {**dict(options), "print_level": 0, "max_iter": 1}, "print_time": False})
-    try:
-        probe(x0=[1.0, 1.0], lbg=-1.0, ubg=1.0)
-    except RuntimeError as exc:
-        lines = [ln for ln in str(exc).strip().splitlines() if ln.strip()]
-        return lines[-1] if lines else repr(exc)
-    return None
-
-
-def solver_available(solver: str, qpsol: str | None = None) -> bool:
-    """True when this CasADi build has the nlpsol plugin ``solver`` (and the conic ``qpsol``)."""
-    ok = solver in SOLVERS and ca.has_nlpsol(solver)
-    if ok and qpsol is not None:
-        ok = ca.has_conic(qpsol)
-    return ok
+__all__ = ["OCP", "InitialGuess"]
 
 
 @dataclass(frozen=True)
@@ -530,7 +492,7 @@ class OCP:
             ipopt.update(options)
             opts = {"ipopt": ipopt, "print_time": False, "expand": expand}
         elif solver == "fatrop":
-            why = _fatrop_option_error(options)
+            why = fatrop_option_error(options)
             if why is not None:
                 raise ConfigError(f"solve: fatrop rejected an option in {sorted(options)}: {why}")
             fat = {"print_level": 5 if verbose else 0}
@@ -578,10 +540,10 @@ class OCP:
         viol = self._violation(pc, wt, np.array(sol["g"]).ravel())
         status, msg = status_from_stats(solver, stats, viol, feasibility_tol)
         flag = stats.get("fatrop", {}).get("return_flag") if solver == "fatrop" else None
-        if flag in _FATROP_FLAGS:  # CasADi's "return_status" is a bare number for FATROP
-            msg, status = _FATROP_FLAGS[flag]
+        if flag in FATROP_RETURN_FLAGS:  # CasADi's "return_status" is a bare number for FATROP
+            msg, status = FATROP_RETURN_FLAGS[flag]
         if status.success and viol > max(feasibility_tol, 1e-4):
-            status, msg = Status.SOLVER_ERROR, f"{msg} (but constraint violation {viol:.3g})"
+            status, msg = SolveStatus.SOLVER_ERROR, f"{msg} (but constraint violation {viol:.3g})"
         return self._result(pc, wt, float(sol["f"]), status, msg, solver, stats, wall, viol,
                             np.array(sol["lam_x"]).ravel() / wscale, np.array(sol["lam_g"]).ravel())
 
@@ -601,7 +563,7 @@ class OCP:
             cost, viol = float(fv[0]), self._violation(pc, w0, gv)
         except RuntimeError:
             cost, viol = float("nan"), float("inf")
-        return self._result(pc, w0, cost, Status.SOLVER_ERROR, msg, solver, stats or {}, wall, viol, None, None)
+        return self._result(pc, w0, cost, SolveStatus.SOLVER_ERROR, msg, solver, stats or {}, wall, viol, None, None)
 
     def _result(self, pc, wt, cost, status, msg, solver, stats, wall, viol, lam_x, lam_g) -> OCPResult:
         N, nx, nu = self.N, self.model.nx, self.model.nu

@@ -11,47 +11,34 @@ the solution violates the NLP's constraints.
 
 from __future__ import annotations
 
-import enum
 from dataclasses import dataclass, field
 from typing import Literal
 
-import casadi as ca
 import numpy as np
 import xarray as xr
 
+from singletrack._validate import integer
 from singletrack.errors import ConfigError
 from singletrack.models.core import IntegratorOptions, Model
+from singletrack.status import SolveStatus
 
-__all__ = ["Status", "OCPResult", "Verification", "status_from_stats"]
-
-
-class Status(enum.Enum):
-    """Outcome of an OCP solve."""
-
-    SOLVED = "solved"
-    ACCEPTABLE = "acceptable"
-    INFEASIBLE = "infeasible"
-    MAX_ITERATIONS = "max_iterations"
-    SOLVER_ERROR = "solver_error"
-
-    @property
-    def success(self) -> bool:
-        """True for `SOLVED` and `ACCEPTABLE`."""
-        return self in (Status.SOLVED, Status.ACCEPTABLE)
-
+__all__ = ["OCPResult", "Verification", "status_from_stats"]
 
 _IPOPT_STATUS = {
-    "Solve_Succeeded": Status.SOLVED,
-    "Solved_To_Acceptable_Level": Status.ACCEPTABLE,
-    "Infeasible_Problem_Detected": Status.INFEASIBLE,
-    "Maximum_Iterations_Exceeded": Status.MAX_ITERATIONS,
-    "Maximum_CpuTime_Exceeded": Status.MAX_ITERATIONS,
-    "Maximum_WallTime_Exceeded": Status.MAX_ITERATIONS,
+    "Solve_Succeeded": SolveStatus.SOLVED,
+    "Solved_To_Acceptable_Level": SolveStatus.ACCEPTABLE,
+    "Infeasible_Problem_Detected": SolveStatus.INFEASIBLE,
+    "Maximum_Iterations_Exceeded": SolveStatus.MAX_ITERATIONS,
+    "Maximum_CpuTime_Exceeded": SolveStatus.MAX_ITERATIONS,
+    "Maximum_WallTime_Exceeded": SolveStatus.MAX_ITERATIONS,
 }
 
 
-def status_from_stats(solver: str, stats: dict, constraint_violation: float, tol: float) -> tuple[Status, str]:
-    """Map a CasADi solver's ``stats()`` to a `Status` and the solver's message.
+def status_from_stats(solver: str, stats: dict, constraint_violation: float, tol: float) -> tuple[SolveStatus, str]:
+    """Map a CasADi solver's ``stats()`` to a `SolveStatus` and the solver's message.
+
+    An OCP solve ends in one of the shared words ``SOLVED``, ``ACCEPTABLE``,
+    ``INFEASIBLE``, ``MAX_ITERATIONS``, ``SOLVER_ERROR``.
 
     Parameters
     ----------
@@ -69,14 +56,14 @@ def status_from_stats(solver: str, stats: dict, constraint_violation: float, tol
         return _IPOPT_STATUS[msg], msg
     low = msg.lower()
     if "max" in low and "iter" in low:
-        return Status.MAX_ITERATIONS, msg
+        return SolveStatus.MAX_ITERATIONS, msg
     if "infeasib" in low:
-        return Status.INFEASIBLE, msg
+        return SolveStatus.INFEASIBLE, msg
     if stats.get("success", False):
-        return Status.SOLVED, msg or "success"
+        return SolveStatus.SOLVED, msg or "success"
     if ("restoration" in low or "feasib" in low) and constraint_violation > tol:
-        return Status.INFEASIBLE, msg
-    return Status.SOLVER_ERROR, msg or "solver failed without a message"
+        return SolveStatus.INFEASIBLE, msg
+    return SolveStatus.SOLVER_ERROR, msg or "solver failed without a message"
 
 
 @dataclass(frozen=True)
@@ -117,7 +104,10 @@ class OCPResult:
 
     Attributes
     ----------
-    status : Status
+    status : SolveStatus
+        ``SOLVED``, ``ACCEPTABLE``, ``INFEASIBLE``, ``MAX_ITERATIONS`` or ``SOLVER_ERROR``.
+    success : bool
+        ``status.success`` (property).
     message : str
         The solver's own return status.
     solver : str
@@ -150,7 +140,7 @@ class OCPResult:
         ``g(x, u, p) -> (values, lower, upper)`` of the path constraints, for `verify`.
     """
 
-    status: Status
+    status: SolveStatus
     message: str
     solver: str
     transcription: str
@@ -175,6 +165,7 @@ class OCPResult:
 
     @property
     def success(self) -> bool:
+        """``status.success``: ``SOLVED`` or ``ACCEPTABLE``."""
         return self.status.success
 
     @property
@@ -240,11 +231,11 @@ class OCPResult:
         -------
         Verification
         """
-        if tuple(model.state_names) != tuple(self.state_names) or tuple(model.control_names) != tuple(self.control_names):
+        if (tuple(model.state_names), tuple(model.control_names)) != (tuple(self.state_names),
+                                                                      tuple(self.control_names)):
             raise ConfigError(f"verify: model {model.name!r} has states {model.state_names} / controls "
                               f"{model.control_names}; the result has {self.state_names} / {self.control_names}")
-        if int(resolution) != resolution or resolution < 1:
-            raise ConfigError(f"verify: resolution = {resolution!r}; accepted: integer >= 1")
+        resolution = integer("verify: resolution", resolution, minimum=1)
         opts = IntegratorOptions(method=method, reltol=rtol, abstol=atol)
         scale = np.ones(model.nx) if self.x_scale is None else np.asarray(self.x_scale, dtype=float)
         dev = np.zeros(model.nx)

@@ -17,9 +17,17 @@ import pytest
 from singletrack.errors import ConfigError
 from singletrack.models.ch2_motorcycle import MotorcycleOptions, motorcycle, steady_turn
 from singletrack.ocp.contact_limits import contact_forces_function, tire_peaks
-from singletrack.ocp.lane_change import LaneChange, build_lane_change, lane_change_guess, point_mass_speed_bound
-from singletrack.ocp.maneuvers import ManeuverOptions, maneuver_model, run_maneuver, verification_errors
-from singletrack.ocp.result import Status
+from singletrack.ocp.maneuvers import (
+    LaneChange,
+    ManeuverOptions,
+    build_lane_change,
+    lane_change_guess,
+    maneuver_model,
+    point_mass_speed_bound,
+    run_maneuver,
+    verification_errors,
+)
+from singletrack.status import SolveStatus as Status
 
 
 @pytest.fixture(scope="module")

@@ -17,7 +17,7 @@ from singletrack.ocp.maneuvers import (
     maneuver_model,
     run_maneuver,
 )
-from singletrack.ocp.result import Status
+from singletrack.status import SolveStatus as Status
 
 
 @pytest.fixture(scope="module")

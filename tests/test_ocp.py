@@ -13,9 +13,10 @@ import scipy.optimize
 
 from singletrack.errors import ConfigError
 from singletrack.models.core import Model
-from singletrack.ocp.ocp import OCP, InitialGuess, solver_available
-from singletrack.ocp.result import Status
+from singletrack.ocp.ocp import OCP, InitialGuess
+from singletrack.ocp.solvers import solver_available
 from singletrack.ocp.transcription import TranscriptionOptions, collocation_coefficients
+from singletrack.status import SolveStatus as Status
 
 RADAU = TranscriptionOptions(method="radau", degree=3)
 HS = TranscriptionOptions(method="hermite-simpson")

@@ -12,11 +12,11 @@ from hypothesis import strategies as st
 from singletrack.errors import ConfigError
 from singletrack.models.params import load_params
 from singletrack.ocp import paths
-from singletrack.ocp.topp import PolygonOptions, TOPPProblem, TOPPStatus, solve_topp
-from singletrack.ocp.topp_constraints import (
-    G,
+from singletrack.ocp.topp import PolygonOptions, TOPPProblem, solve_topp
+from singletrack.ocp.topp.constraints import (
     FrictionEllipse,
     FrictionPolygon,
+    G,
     LeanLimit,
     LongitudinalLimits,
     PowerLimit,
@@ -24,6 +24,7 @@ from singletrack.ocp.topp_constraints import (
     motorcycle_limits,
     point_mass_constraints,
 )
+from singletrack.status import SolveStatus as TOPPStatus
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +46,7 @@ def test_reachability_matches_socp_on_eight_2_66(eight):
     pr = TOPPProblem(eight, 1000, point_mass_constraints(1.0))
     ours = solve_topp(pr, "reachability")
     ref = solve_topp(pr, "socp")
-    assert ours.ok and ref.ok
+    assert ours.success and ref.success
     # acceptance of issue 8 (the measured gap is ~1e-6: the greedy stalls one stage at each MVC apex)
     assert _rel(ours.lap_time, ref.lap_time) < 1e-4
     # speeds agree pointwise to the same order (1e-2 m/s is 1e-3 of the ~20 m/s speeds)
@@ -57,7 +58,7 @@ def test_toppra_matches_reachability_with_the_same_polygon(eight, kind):
     pr = TOPPProblem(eight, 1000, (FrictionPolygon(G, G, 16, kind),))
     ours = solve_topp(pr, "reachability")
     peer = solve_topp(pr, "toppra")
-    assert ours.ok and peer.ok
+    assert ours.success and peer.success
     # acceptance: same discretization, same LP per stage; toppra's seidel LP is exact to ~1e-10
     assert _rel(ours.lap_time, peer.lap_time) < 1e-6
     # the adapter's ellipse -> K-gon replacement is the same polygon
@@ -80,7 +81,7 @@ def test_no_constraint_violated_at_grid_points(eight, moto, method):
     cons = moto.constraints + (SpeedLimit(lambda s: 18.0 + 3.0 * np.sin(s / 20.0)),)
     pr = TOPPProblem(eight, 600, cons)
     r = solve_topp(pr, method)
-    assert r.ok
+    assert r.success
     # reachability: closed-form roots, violations are roundoff (1e-12); socp: Clarabel tolerance 1e-10 scaled (1e-7)
     tol = 1e-12 if method == "reachability" else 1e-7
     assert np.all(r.residual < tol), dict(zip(r.constraint_names, r.residual))
@@ -95,7 +96,7 @@ def test_no_constraint_violated_at_grid_points(eight, moto, method):
 def test_power_limit_residual_and_activity(eight, moto):
     cons = moto.constraints + (PowerLimit(15e3, moto.mass, moto.drag),)
     r = solve_topp(TOPPProblem(eight, 600, cons))
-    assert r.ok and np.all(r.residual < 1e-12)  # roundoff only
+    assert r.success and np.all(r.residual < 1e-12)  # roundoff only
     j = r.constraint_names.index("power")
     assert r.active[j].any()
     # m (a + c b) v <= P where active, to roundoff (checked directly, not through the residual code)
@@ -132,7 +133,7 @@ def test_circle_gives_analytic_speed(radius, mu, ay_ratio):
     cons = (FrictionEllipse(mu * G, ay_ratio * mu * G),)
     r = solve_topp(TOPPProblem(path, 200, cons, periodic=True))
     v = math.sqrt(ay_ratio * mu * G * radius)  # steady cornering: kappa v^2 = a_y_max
-    assert r.ok
+    assert r.success
     assert np.allclose(r.v, v, rtol=1e-12, atol=0)  # exact: the cap 1/r is hit in closed form
     assert _rel(r.lap_time, 2 * math.pi * radius / v) < 1e-12
 
@@ -140,13 +141,13 @@ def test_circle_gives_analytic_speed(radius, mu, ay_ratio):
 def test_circle_periodic_socp_agrees():
     path = paths.CirclePath(25.0)
     r = solve_topp(TOPPProblem(path, 100, point_mass_constraints(1.0), periodic=True), "socp")
-    assert r.ok and _rel(r.lap_time, 2 * math.pi * 25.0 / math.sqrt(G * 25.0)) < 1e-6  # interior-point accuracy
+    assert r.success and _rel(r.lap_time, 2 * math.pi * 25.0 / math.sqrt(G * 25.0)) < 1e-6  # interior-point accuracy
 
 
 def test_flying_lap_reachability_matches_socp(eight):
     pr = TOPPProblem(eight, 500, point_mass_constraints(1.0), periodic=True)
     ours, ref = solve_topp(pr), solve_topp(pr, "socp")
-    assert ours.ok and ref.ok and ours.v[0] == ours.v[-1]
+    assert ours.success and ref.success and ours.v[0] == ours.v[-1]
     assert _rel(ours.lap_time, ref.lap_time) < 1e-4  # same acceptance as rest to rest
 
 
@@ -182,7 +183,7 @@ def test_unreachable_end_speed_is_infeasible_at_the_end():
     # sqrt(2 a L) = sqrt(1000) = 31.6 m/s < 40 m/s
     assert r.status is TOPPStatus.INFEASIBLE and r.infeasible_index == 200
     ok = solve_topp(TOPPProblem(line, 200, (FrictionEllipse(5.0, 5.0),), end_speed=30.0))
-    assert ok.ok and abs(ok.v[-1] - 30.0) < 1e-9
+    assert ok.success and abs(ok.v[-1] - 30.0) < 1e-9
     # straight line, constant a: v = sqrt(2 a s) accelerating, then braking to 30: analytic lap time
     s_x = (30.0**2 + 2 * 5.0 * 100.0) / (4 * 5.0)  # switching point: sqrt(10 s) = sqrt(900 + 10 (100 - s))
     v_x = math.sqrt(2 * 5.0 * s_x)

@@ -41,20 +41,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 
-from singletrack.errors import ConfigError
+from singletrack._validate import in_range, integer, nonnegative, one_of, positive
 from singletrack.models.ch2_motorcycle import MotorcycleOptions, motorcycle
 from singletrack.models.core import Model
 from singletrack.ocp.contact_limits import contact_limit_rows, tire_and_steer_rows
+from singletrack.ocp.maneuvers.options import ManeuverOptions
 from singletrack.ocp.ocp import OCP, InitialGuess
 from singletrack.ocp.transcription import TranscriptionOptions
-
-if TYPE_CHECKING:
-    from singletrack.ocp.maneuvers import ManeuverOptions
 
 __all__ = ["LaneChange", "build_lane_change", "lane_change_guess", "point_mass_speed_bound"]
 
@@ -85,9 +82,7 @@ class LaneChange:
 
     def __post_init__(self) -> None:
         for name in ("l1", "l2", "l3", "l4", "l5", "offset", "width", "blend"):
-            v = getattr(self, name)
-            if not (v > 0 and math.isfinite(v)):
-                raise ConfigError(f"LaneChange.{name} = {v!r}; accepted: finite > 0")
+            positive(f"LaneChange.{name}", getattr(self, name), unit="m")
 
     @property
     def length(self) -> float:
@@ -145,8 +140,7 @@ def lane_change_guess(model: Model, lc: LaneChange, v: float, n: int = 400) -> I
     InitialGuess
         ``t`` (n+1,), ``x`` (n+1, 8), ``u`` (n+1, 3), final time ``lc.length / v``.
     """
-    if not (v > 0 and math.isfinite(v)):
-        raise ConfigError(f"lane_change_guess: v = {v!r} m/s; accepted: finite > 0")
+    positive("lane_change_guess: v", v, unit="m/s")
     T = lc.length / v
     t = np.linspace(0.0, T, n + 1)
     X = v * t
@@ -208,11 +202,8 @@ def build_lane_change(options: ManeuverOptions, lc: LaneChange | None = None, *,
     lc = lc or LaneChange()
     if contact_limits is None:
         contact_limits = getattr(options, "contact_limits", True)
-    if not 0 < options.slip_margin <= 1:
-        raise ConfigError(f"ManeuverOptions.slip_margin = {options.slip_margin!r}; accepted: (0, 1]")
-    tire = getattr(options, "tire", "smooth")
-    if tire not in ("smooth", "coupled_smooth"):
-        raise ConfigError(f"build_lane_change: tire = {tire!r}; accepted: 'smooth', 'coupled_smooth' (gradient-based)")
+    in_range("ManeuverOptions.slip_margin", options.slip_margin, 0.0, 1.0, closed=(False, True))
+    tire = one_of("build_lane_change: tire", getattr(options, "tire", "smooth"), ("smooth", "coupled_smooth"))
     md = motorcycle(options=MotorcycleOptions(tire=tire, sharpness=options.sharpness))
     v_g = options.v_guess or 12.0
     T_g = lc.length / v_g
@@ -273,12 +264,9 @@ def point_mass_speed_bound(lc: LaneChange, a_max: float, *, widen: float = 0.0, 
     """
     from singletrack.errors import SolverError
 
-    if not (a_max > 0 and math.isfinite(a_max)):
-        raise ConfigError(f"point_mass_speed_bound: a_max = {a_max!r}; accepted: finite > 0")
-    if not (widen >= 0 and math.isfinite(widen)):
-        raise ConfigError(f"point_mass_speed_bound: widen = {widen!r}; accepted: finite >= 0")
-    if int(n) != n or n < 20:
-        raise ConfigError(f"point_mass_speed_bound: n = {n!r}; accepted: integer >= 20")
+    positive("point_mass_speed_bound: a_max", a_max, unit="m/s^2")
+    nonnegative("point_mass_speed_bound: widen", widen, unit="m")
+    n = integer("point_mass_speed_bound: n", n, minimum=20)
     X = np.linspace(0.0, lc.length, n + 1)
     dX = X[1] - X[0]
     opti = ca.Opti()

@@ -71,10 +71,11 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Literal, Union
+from typing import Literal
 
 import numpy as np
 
+from singletrack._validate import integer, nonnegative, one_of, positive
 from singletrack.errors import ConfigError
 
 __all__ = [
@@ -90,13 +91,14 @@ __all__ = [
     "motorcycle_limits",
     "point_mass_constraints",
     "polygonize",
+    "polygon_shape",
     "G",
 ]
 
 #: standard gravity used by the point-mass helpers, m/s^2 (Table 2.1 assumes the same value)
 G = 9.81
 
-Limit = Union[float, np.ndarray, Callable[[np.ndarray], np.ndarray]]
+Limit = float | np.ndarray | Callable[[np.ndarray], np.ndarray]
 
 
 def _limit(value: Limit, s: np.ndarray, name: str, *, positive: bool = True, allow_inf: bool = False) -> np.ndarray:
@@ -197,6 +199,17 @@ class StageData:
         return out
 
 
+def polygon_shape(owner: str, sides: int, kind: str) -> tuple[int, str]:
+    """Validate the K-gon of an ellipse: ``sides`` an even integer >= 4, ``kind`` circumscribed or inscribed.
+
+    ``owner`` names the object in the message (``"PolygonOptions"``, a constraint's name).
+    """
+    k = integer(f"{owner}.sides", sides, minimum=4)
+    if k % 2:
+        raise ConfigError(f"{owner}.sides = {sides!r}; accepted: even integer >= 4")
+    return k, one_of(f"{owner}.kind", kind, ("circumscribed", "inscribed"))
+
+
 def _polygon_rows(a0, c, A_up, A_lo, inv_ay, kappa, sides: int, kind: str, name: str) -> StageData:
     """Linear rows of a K-gon around the (two-half) ellipse ((a_x-a0)/A)^2 + (a_y/A_y)^2 <= 1."""
     n = a0.shape[0]
@@ -256,8 +269,7 @@ class FrictionEllipse:
     name: str = "friction_ellipse"
 
     def __post_init__(self):
-        if not (math.isfinite(self.drag) and self.drag >= 0):
-            raise ConfigError(f"{self.name}: drag = {self.drag!r} 1/m; accepted: finite >= 0")
+        nonnegative(f"{self.name}.drag", self.drag, unit="1/m")
 
     def _axes(self, geo: GridGeometry):
         s = geo.s
@@ -308,10 +320,7 @@ class FrictionPolygon:
     name: str = "friction_polygon"
 
     def __post_init__(self):
-        if isinstance(self.sides, bool) or not isinstance(self.sides, int) or self.sides < 4 or self.sides % 2:
-            raise ConfigError(f"{self.name}: sides = {self.sides!r}; accepted: even int >= 4")
-        if self.kind not in ("circumscribed", "inscribed"):
-            raise ConfigError(f"{self.name}: kind = {self.kind!r}; accepted: 'circumscribed', 'inscribed'")
+        polygon_shape(self.name, self.sides, self.kind)
 
     def stage_data(self, geo: GridGeometry) -> StageData:
         ell = FrictionEllipse(self.a_x_max, self.a_y_max, self.a_x_min, self.drag, self.name)
@@ -400,8 +409,7 @@ class PowerLimit:
     name: str = "power"
 
     def stage_data(self, geo: GridGeometry) -> StageData:
-        if not (math.isfinite(self.mass) and self.mass > 0):
-            raise ConfigError(f"{self.name}: mass = {self.mass!r} kg; accepted: finite > 0")
+        positive(f"{self.name}.mass", self.mass, unit="kg")
         p = _limit(self.power, geo.s, f"{self.name}.power") / self.mass
         n = geo.s.shape[0]
         return StageData.empty(self.name, n).replace(power=np.array([np.stack([p, np.full(n, float(self.drag))])]))
@@ -416,8 +424,7 @@ def polygonize(constraint, sides: int, kind: Literal["circumscribed", "inscribed
 
 def point_mass_constraints(mu: float, g: float = G) -> tuple[FrictionEllipse]:
     """The friction circle ``|a| <= mu g`` of a point mass."""
-    if not (math.isfinite(mu) and mu > 0):
-        raise ConfigError(f"mu = {mu!r}; accepted: finite > 0")
+    positive("mu", mu)
     return (FrictionEllipse(mu * g, mu * g, name="friction_circle"),)
 
 
@@ -484,8 +491,7 @@ def motorcycle_limits(params=None, *, mu_scale: float = 1.0, phi_max: float | No
     from singletrack.models.params import load_params
 
     p = params if params is not None else load_params("motorcycle")
-    if not (math.isfinite(mu_scale) and mu_scale > 0):
-        raise ConfigError(f"mu_scale = {mu_scale!r}; accepted: finite > 0")
+    positive("mu_scale", mu_scale)
     g, m, l, l_b, h = p.g, p.m, p.l, p.l_b, p.h_b
     mu_x = mu_scale * p.k_lambda * p.lambda_sm / p.F_z_nominal
     mu_y = mu_scale * p.k_gamma * math.tan(p.lambda_gm) / p.F_z_nominal
