@@ -25,11 +25,13 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from singletrack.analysis.compare import nominal_t_final, robustness_t_final
+from singletrack.analysis.io import atomic_path, save_dataset
 from singletrack.analysis.plots import save_figure
 from singletrack.analysis.scenarios import SCENARIOS, scenario_reference
 
 __all__ = ["comparison_table", "robustness_table", "write_figures", "write_scenario_report", "write_summary_report",
-           "add_compare_arguments", "compare_cli"]
+           "summary_lines"]
 
 _DEG = 180.0 / math.pi
 _COLORS = {"nmpc": "tab:red", "eic": "tab:blue", "velocity-field": "tab:green"}
@@ -203,7 +205,7 @@ Notes
   only), lambda_rs in [-0.1, 0.1]), dt = {dt:g} s, {hz:g} Hz sample-and-hold, fall at |phi_b| > {fall:g} deg.
 - NMPC: `{nmpc_cls}` ({nmpc}) on the `{ptire}` prediction model, {nmpc_task}; {nmpc_input}. Its plans keep
   the slip ratios within {slip_f:g} (front) / {slip_r:g} (rear), inside the plant limits: the prediction model has
-  no wheel lift (analysis/compare.py, NMPC_SLIP_RATIO_LIMIT).
+  no wheel lift (analysis/compare/cases.py, NMPC_SLIP_RATIO_LIMIT).
   EIC tracks the timed reference X_d(t). The velocity field ({vf} variant) follows the same curve with tau in
   place of t. The position error of a path follower is a *path-following* error (to the point X_d(tau) it paces
   on), that of a tracker a *tracking* error (to X_d(t)); a path follower's lap time is the time its path
@@ -232,9 +234,6 @@ def _real_time_lines(data: dict, period: float) -> list[str]:
 
 def write_scenario_report(comp, out) -> Path:
     """Write ``report.md``, the figures and (optionally) the nominal datasets of one scenario into ``out``."""
-    from singletrack.analysis.compare import nominal_t_final, robustness_t_final
-    from singletrack.analysis.io import save_dataset
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     data = comp.to_json()
@@ -272,8 +271,6 @@ def write_scenario_report(comp, out) -> Path:
     for f in figures:
         text += [f"![{f.stem}]({f.name})", ""]
     report = out / "report.md"
-    from singletrack.analysis.io import atomic_path
-
     with atomic_path(report) as tmp:
         tmp.write_text("\n".join(text), encoding="utf-8")
     return report
@@ -281,8 +278,6 @@ def write_scenario_report(comp, out) -> Path:
 
 def write_summary_report(comps: Sequence, out) -> Path:
     """``report.md`` over several scenarios: headline metrics and success rates, links to each report."""
-    from singletrack.analysis.io import atomic_path
-
     out = Path(out)
     keys = ("success_reason", "rms_position_error_m", "max_position_error_m", "lap_time_s", "max_roll_deg",
             "solve_time_median_s", "fallbacks")
@@ -304,57 +299,26 @@ def write_summary_report(comps: Sequence, out) -> Path:
     return report
 
 
+def summary_lines(data: dict, controllers: Sequence[str]) -> list[str]:
+    """One line per scenario of a `run_compare` result: each controller's outcome, rms error and success rate.
 
-# --------------------------------------------------------------------------- CLI
-def add_compare_arguments(parser) -> None:
-    """Arguments of ``singletrack compare`` on an `argparse.ArgumentParser`."""
-    from singletrack.analysis.compare import COMPARE_SCENARIOS, CONTROLLERS
-
-    parser.add_argument("--scenario", default="all", choices=(*COMPARE_SCENARIOS, "all"),
-                        help="scenario, or all three (default: %(default)s; with --quick: eight-tracking)")
-    parser.add_argument("--quick", action="store_true",
-                        help="demo size: 6 s per run, one scenario, 4 robustness cases, NMPC horizon 20 "
-                             "(under 3 minutes)")
-    parser.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS,
-                        help="controllers to compare (default: all three)")
-    parser.add_argument("--no-robustness", action="store_true", help="skip the robustness set")
-    parser.add_argument("--t-final", type=float, default=None, metavar="S",
-                        help="simulated time of the nominal runs, s (default: the scenario's, 6 s with --quick)")
-    parser.add_argument("--robustness-t-final", type=float, default=None, metavar="S",
-                        help="simulated time of the robustness runs, s (default: one reference period, "
-                             "at most the nominal time)")
-    parser.add_argument("--max-run-wall", type=float, default=None, metavar="S",
-                        help="wall-clock budget per run, s; a run past it is stopped and counted as failed")
-    parser.add_argument("--seed", type=int, default=0, help="noise seed of every run (default: %(default)s)")
-    parser.add_argument("--out", type=Path, default=None, metavar="DIR",
-                        help="output folder (default: results/compare, results/demo with --quick)")
-
-
-def compare_cli(args) -> int:
-    """Run ``singletrack compare`` from parsed arguments; prints the success rates; exit status 0."""
-    import time as _time
-
-    from dataclasses import replace
-
-    from singletrack.analysis.compare import CompareOptions, quick_options, run_compare
-
-    out = args.out or Path("results") / ("demo" if args.quick else "compare")
-    t0 = _time.perf_counter()
-    options = quick_options() if args.quick else CompareOptions()
-    options = replace(options, t_final=args.t_final if args.t_final is not None else options.t_final,
-                      robustness_t_final=args.robustness_t_final,
-                      max_run_wall_s=args.max_run_wall if args.max_run_wall is not None else options.max_run_wall_s)
-    data = run_compare(args.scenario, out, quick=args.quick, seed=args.seed, controllers=tuple(args.controllers),
-                       robustness=not args.no_robustness, options=options)
+    Parameters
+    ----------
+    data : dict
+        What `run_compare` returned: one scenario's ``comparison.json`` map (with ``meta``),
+        or scenario -> such a map.
+    controllers : sequence of str
+        The controllers that ran, in the order to list them.
+    """
     per_scenario = data if "meta" not in data else {data["meta"]["scenario"]: data}
+    lines = []
     for sc, d in per_scenario.items():
         cells = []
-        for name in args.controllers:
+        for name in controllers:
             m = d[name]
             rate = m.get("robustness_success_rate")
             rms = m.get("rms_position_error_m")
             cells.append(f"{name}: {m['success_reason']}" + (f", rms {rms:.2f} m" if rms is not None else "")
                          + ("" if rate is None else f", robust {100 * rate:.0f} %"))
-        print(f"{sc}: " + "; ".join(cells))
-    print(f"wrote {out}/report.md and comparison.json in {_time.perf_counter() - t0:.0f} s")
-    return 0
+        lines.append(f"{sc}: " + "; ".join(cells))
+    return lines

@@ -1,28 +1,39 @@
 """Figures of Ch.4 from the contact models: Figs 4.13 and 4.15-4.18, and the tilted
 P_n of Remark 4.2 (``fig_remark_4_2_tilt``).
 
-``contact_cli(args)`` is the entry point of ``singletrack contact``; ``args`` has
-``fx`` (list of F_fx, N), ``fy`` (list of F_fy, N), ``out`` (directory) and
-optionally ``bending_sign`` ("printed" | "restoring", see
-:func:`singletrack.models.contact.beam_spring.network_loads`).
+`write_contact_figures` writes them and ``contact_summary.json`` (``singletrack contact``).
 """
 
 from __future__ import annotations
 
+import os
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from matplotlib.figure import Figure
 
+from singletrack._validate import one_of
 from singletrack.analysis.io import save_json
 from singletrack.analysis.plots import save_figure
 from singletrack.models.contact.beam_spring import beam_network, network_loads, solve_beam_spring
 from singletrack.models.contact.pressure import fourier_michell, normal_pressure, patch_radii, tilted_pressure
 from singletrack.models.params import load_params
 
-__all__ = ["contact_cli", "centre_line", "build_network"]
+__all__ = ["write_contact_figures", "centre_line", "build_network", "FORCES", "BENDING_SIGNS"]
 
 FZ = 267.0
 P_AIR = 69e3
+#: Tangential loads of the dissertation's figures (Figs 4.15-4.17), N.
+FORCES = (44.5, 89.0, 133.5)
+#: Sign of the bending force (4.12): as printed, or restoring (docs/errata.md).
+BENDING_SIGNS = ("printed", "restoring")
+
+
+def _subplots(nrows: int = 1, ncols: int = 1, *, figsize=None, squeeze: bool = True):
+    """A bare `Figure` (no pyplot, no backend) and its axes."""
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(nrows, ncols, squeeze=squeeze)
 
 
 def build_network(rho: float | None = None, kappa: float = 0.0):
@@ -55,23 +66,34 @@ def centre_line(net, sol, Ff, bending_sign="printed"):
                 stick=sol.stick[sel])
 
 
-def contact_cli(args) -> int:
-    """Regenerate Figs 4.13, 4.15-4.18 into ``args.out``; returns 0 on success."""
-    import matplotlib
+def write_contact_figures(out: str | os.PathLike = "results/contact", fx: Sequence[float] = FORCES,
+                          fy: Sequence[float] = FORCES, bending_sign: str = "printed") -> dict:
+    """Regenerate Figs 4.13, 4.15-4.18 and the Remark 4.2 tilt into ``out``, with ``contact_summary.json``.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Parameters
+    ----------
+    out : path
+        Output folder (created).
+    fx, fy : sequence of float
+        Tangential loads F_fx (Figs 4.15, 4.16) and F_fy (Fig. 4.17), N.
+    bending_sign : {"printed", "restoring"}
+        Sign of the bending force (4.12), see `singletrack.models.contact.beam_spring.network_loads`.
 
-    out = Path(getattr(args, "out", "results/contact"))
+    Returns
+    -------
+    dict
+        The content of ``contact_summary.json``: ``N`` (beams), ``bending_sign``, per load
+        ``n_stick`` and ``status``, and ``tilt_170N`` (stick count and centroid per tilt kappa).
+    """
+    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    fx = list(getattr(args, "fx", None) or [44.5, 89.0, 133.5])
-    fy = list(getattr(args, "fy", None) or [44.5, 89.0, 133.5])
-    sign = getattr(args, "bending_sign", None) or "printed"
+    fx, fy = [float(f) for f in fx], [float(f) for f in fy]
+    sign = one_of("bending_sign", bending_sign, BENDING_SIGNS)
     net, fm = build_network()
     summary = {"N": net.n, "bending_sign": sign, "fx": {}, "fy": {}}
 
     # Fig 4.15: deformation maps
-    fig, axs = plt.subplots(1, len(fx), figsize=(4.5 * len(fx), 3.4), squeeze=False)
+    fig, axs = _subplots(1, len(fx), figsize=(4.5 * len(fx), 3.4), squeeze=False)
     t = np.linspace(0, 2 * np.pi, 200)
     sols = {}
     for ax, F in zip(axs[0], fx):
@@ -89,10 +111,9 @@ def contact_cli(args) -> int:
         summary["fx"][str(F)] = dict(n_stick=int(s.stick.sum()), status=s.status.value)
     axs[0][0].set_ylabel("y (cm); slip x5 (in cm)")
     save_figure(fig, out / "fig_4_15_deformation.png")
-    plt.close(fig)
 
     # Fig 4.16: tau_Px, sigma_x, P_fx on the centre line
-    fig, axs = plt.subplots(1, 3, figsize=(13, 3.4))
+    fig, axs = _subplots(1, 3, figsize=(13, 3.4))
     for F in fx:
         cl = centre_line(net, sols[F], [F, 0.0], sign)
         for ax, key in zip(axs, ("tau", "sigma", "Pf")):
@@ -102,10 +123,9 @@ def contact_cli(args) -> int:
         ax.set_ylabel(lab)
     axs[0].legend()
     save_figure(fig, out / "fig_4_16_centre_line.png")
-    plt.close(fig)
 
     # Fig 4.17(a): P_fy under F_fy
-    fig, ax = plt.subplots(figsize=(5, 3.4))
+    fig, ax = _subplots(figsize=(5, 3.4))
     for F in fy:
         s = solve_beam_spring(net, [0.0, F], bending_sign=sign)
         cl = centre_line(net, s, [0.0, F], sign)
@@ -115,11 +135,10 @@ def contact_cli(args) -> int:
     ax.set_ylabel("P_fy (kPa)")
     ax.legend()
     save_figure(fig, out / "fig_4_17_Pfy.png")
-    plt.close(fig)
 
     # Fig 4.18: single-peak pressure (rho = 0.86)
     net86, _ = build_network(rho=0.86)
-    fig, ax = plt.subplots(figsize=(5, 3.4))
+    fig, ax = _subplots(figsize=(5, 3.4))
     for F in (40.0, 80.0, 110.0, 135.0):
         s = solve_beam_spring(net86, [F, 0.0], bending_sign=sign)
         cl = centre_line(net86, s, [F, 0.0], sign)
@@ -128,10 +147,9 @@ def contact_cli(args) -> int:
     ax.set_ylabel("P_fx (kPa), rho = 0.86")
     ax.legend()
     save_figure(fig, out / "fig_4_18_single_peak.png")
-    plt.close(fig)
 
     # Fig 4.13: normalised P_n(x) for several rho
-    fig, ax = plt.subplots(figsize=(5, 3.4))
+    fig, ax = _subplots(figsize=(5, 3.4))
     x = np.linspace(-net.Lx, net.Lx, 201)
     for rho in (0.98, 0.95, 0.92, 0.9, 0.86):
         f = fourier_michell(net.Lx, 0.128, rho=rho)
@@ -143,10 +161,9 @@ def contact_cli(args) -> int:
     ax.set_ylabel("P_n / int P_n dx (1/m); dashed: -sigma_rr only")
     ax.legend(fontsize=7)
     save_figure(fig, out / "fig_4_13_pressure.png")
-    plt.close(fig)
     # Remark 4.2: P_n tilted toward the leading edge; where do the last stick beams sit?
     kappas = (0.0, 0.2)
-    fig, axs = plt.subplots(1, len(kappas), figsize=(4.5 * len(kappas), 3.4), squeeze=False)
+    fig, axs = _subplots(1, len(kappas), figsize=(4.5 * len(kappas), 3.4), squeeze=False)
     summary["tilt_170N"] = {}
     for ax, kap in zip(axs[0], kappas):
         nk, _ = build_network(kappa=kap)
@@ -162,6 +179,5 @@ def contact_cli(args) -> int:
         ax.set_xlabel("x (cm), leading edge at x > 0")
         summary["tilt_170N"][str(kap)] = dict(n_stick=int(s.stick.sum()), stick_centroid_x_over_Lx=cx)
     save_figure(fig, out / "fig_remark_4_2_tilt.png")
-    plt.close(fig)
     save_json(summary, out / "contact_summary.json")
-    return 0
+    return summary

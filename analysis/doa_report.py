@@ -1,4 +1,4 @@
-"""``singletrack doa``: run one DOA method on one system and write ``region.json`` (+ a figure).
+"""``singletrack doa``: run one DOA method on one system and write ``region.json`` (+ a figure), `run_doa`.
 
 Systems (``--system``):
 
@@ -14,19 +14,23 @@ Systems (``--system``):
 from __future__ import annotations
 
 import math
+import os
 import time
 from pathlib import Path
 
 import numpy as np
+from matplotlib.figure import Figure
 
-from singletrack.analysis.doa import (estimate_region, gyro_closed_loop, rider_closed_loop, smc_closed_loop,
-                                      van_der_pol)
+from singletrack.analysis.doa import estimate_region, gyro_closed_loop, rider_closed_loop, smc_closed_loop, van_der_pol
 from singletrack.analysis.io import save_json
+from singletrack.analysis.plots import save_figure
 from singletrack.errors import ConfigError
 
-__all__ = ["doa_cli", "SYSTEMS", "build_system", "METHODS_BY_SYSTEM"]
+__all__ = ["run_doa", "SYSTEMS", "build_system", "METHODS_BY_SYSTEM", "METHODS"]
 
 SYSTEMS = ("stationary-bicycle", "gyro-bicycle", "rider-bicycle", "van-der-pol")
+#: Every method of `estimate_region` that some system supports.
+METHODS = ("analytic", "sampling", "sos", "reachability")
 #: Methods each system supports (sos needs a polynomial model, reachability a planar open loop).
 METHODS_BY_SYSTEM = {
     "stationary-bicycle": ("analytic", "sampling", "sos", "reachability"),
@@ -44,11 +48,11 @@ _SAMPLING = {
 
 
 def build_system(name: str, method: str = "sampling", K: float = 20.0, lam: float = 1.0):
-    """The `ClosedLoop` behind ``--system name`` (the bicycle gets its polynomial model for ``sos``)."""
+    """The `ClosedLoop` of system ``name`` (the bicycle gets its polynomial model for ``sos``)."""
     if name not in SYSTEMS:
-        raise ConfigError(f"doa --system {name!r}; accepted: {list(SYSTEMS)}")
+        raise ConfigError(f"system = {name!r}; accepted: {list(SYSTEMS)}")
     if method not in METHODS_BY_SYSTEM[name]:
-        raise ConfigError(f"doa --system {name} --method {method!r}; accepted for this system: "
+        raise ConfigError(f"method = {method!r} for system {name!r}; accepted for this system: "
                           f"{list(METHODS_BY_SYSTEM[name])}")
     if name == "van-der-pol":
         return van_der_pol()
@@ -59,35 +63,56 @@ def build_system(name: str, method: str = "sampling", K: float = 20.0, lam: floa
     return rider_closed_loop()
 
 
-def doa_cli(args) -> int:
-    """Entry point for ``singletrack doa`` (argparse namespace with system, method, out, K, lam).
+def run_doa(system: str, method: str = "sampling", out: str | os.PathLike = "results/doa", *, K: float = 20.0,
+            lam: float = 1.0) -> dict:
+    """Estimate the region of ``system`` with ``method`` and write ``region.json`` and ``region.png`` into ``out``.
 
-    Returns 0 on success; an unsupported system/method pair raises `ConfigError`.
+    Parameters
+    ----------
+    system : str
+        One of `SYSTEMS`.
+    method : str
+        One of ``METHODS_BY_SYSTEM[system]``.
+    out : path
+        Output folder (created).
+    K, lam : float
+        SMC gain and surface slope of (3.9) (``stationary-bicycle`` only).
+
+    Returns
+    -------
+    dict
+        The content of ``region.json``: ``system``, ``controller``, ``method``, ``area``
+        (the n-D volume for n > 2), ``certified``, ``wall_time_s``, ``samples`` (boundary
+        points), ``state_names``, ``box`` and ``statistics``.
+
+    Raises
+    ------
+    ConfigError
+        An unknown system or a method the system does not support.
     """
-    system = build_system(args.system, args.method, getattr(args, "K", 20.0), getattr(args, "lam", 1.0))
-    opts = _SAMPLING[args.system] if args.method == "sampling" else {}
-    if args.method == "sos" and args.system == "stationary-bicycle":
+    closed_loop = build_system(system, method, K, lam)
+    opts = _SAMPLING[system] if method == "sampling" else {}
+    if method == "sos" and system == "stationary-bicycle":
         opts = {"degree": 2, "iterations": 6}
     t = time.perf_counter()
-    r = estimate_region(system, args.method, **opts)
+    r = estimate_region(closed_loop, method, **opts)
     wall = time.perf_counter() - t
-    out = Path(args.out)
+    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    save_json({"system": args.system, "controller": system.info.get("controller", ""),
-               "method": r.method, "area": r.area, "certified": r.certified,
-               "wall_time_s": wall, "samples": np.asarray(r.boundary).tolist(),
-               "state_names": list(system.state_names), "box": [list(map(float, b)) for b in system.box],
-               "statistics": {k: v for k, v in r.statistics.items() if k != "V"}}, out / "region.json")
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    fig, ax = plt.subplots()
+    region = {"system": system, "controller": closed_loop.info.get("controller", ""),
+              "method": r.method, "area": r.area, "certified": r.certified,
+              "wall_time_s": wall, "samples": np.asarray(r.boundary).tolist(),
+              "state_names": list(closed_loop.state_names), "box": [list(map(float, b)) for b in closed_loop.box],
+              "statistics": {k: v for k, v in r.statistics.items() if k != "V"}}
+    save_json(region, out / "region.json")
+    fig = Figure()
+    ax = fig.subplots()
     b = np.asarray(r.boundary)
     if b.size:
         ax.plot(b[:, 0], b[:, 1], ".", ms=2)
-    ax.set_xlabel(system.state_names[0]); ax.set_ylabel(system.state_names[1])
-    what = "area" if system.n == 2 else f"{system.n}-D volume"
-    ax.set_title(f"{args.system}: {r.method}, {what} {r.area:.4g}" + (" (projection)" if system.n > 2 else ""))
-    fig.savefig(out / "region.png", dpi=120)
-    plt.close(fig)
-    return 0
+    ax.set_xlabel(closed_loop.state_names[0])
+    ax.set_ylabel(closed_loop.state_names[1])
+    what = "area" if closed_loop.n == 2 else f"{closed_loop.n}-D volume"
+    ax.set_title(f"{system}: {r.method}, {what} {r.area:.4g}" + (" (projection)" if closed_loop.n > 2 else ""))
+    save_figure(fig, out / "region.png", dpi=120)
+    return region

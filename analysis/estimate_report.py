@@ -30,7 +30,7 @@ from singletrack.errors import ConfigError
 from singletrack.models import rider_ch5 as rc
 from singletrack.mpc.estimation import ANGLES, RiderFilterOptions, chi2_band, nees, run_rider_filter
 
-__all__ = ["run_estimate", "estimate_cli", "convergence_time", "CALIBRATION_SEED_OFFSET"]
+__all__ = ["run_estimate", "convergence_time", "CALIBRATION_SEED_OFFSET"]
 
 #: The calibration ride of seed ``s`` uses seed ``s + CALIBRATION_SEED_OFFSET``.
 CALIBRATION_SEED_OFFSET = 100_000
@@ -161,7 +161,8 @@ def run_estimate(scenario: str, style: str, bias_model, out: str | os.PathLike |
     data["nis"] = ("time", res.nis, {"units": "1"})
     data["phi_h_conv_ekf"] = ("time_conv", res_c.x[:, 0], {"units": "rad"})
     data["phi_h_conv_true"] = ("time_conv", xt_c[:, 0], {"units": "rad"})
-    est = xr.Dataset(data, coords={"time": ("time", t, {"units": "s"}), "time_conv": ("time_conv", t[:n_c], {"units": "s"})})
+    est = xr.Dataset(data, coords={"time": ("time", t, {"units": "s"}),
+                                   "time_conv": ("time_conv", t[:n_c], {"units": "s"})})
     est.attrs.update({"scenario": scenario, "style": style, "bias_model": "on" if bias else "off", "seed": int(seed)})
     save_dataset(est, out / "estimates.nc")
     if figures:
@@ -182,7 +183,8 @@ def _figures(est: xr.Dataset, out: Path, t_conv, thr_deg: float) -> None:
         ax.set_ylabel(labels[a] + " (deg)")
     axs[0].legend(loc="upper right", fontsize=8)
     axs[-1].set_xlabel("time (s)")
-    fig.suptitle(f"Fig. 5.6 analogue: {est.attrs['scenario']}, {est.attrs['style']}, bias model {est.attrs['bias_model']}")
+    fig.suptitle(f"Fig. 5.6 analogue: {est.attrs['scenario']}, {est.attrs['style']}, "
+                 f"bias model {est.attrs['bias_model']}")
     save_figure(fig, out / "fig_5_6.png")
 
     fig = Figure(figsize=(8, 7))
@@ -225,13 +227,3 @@ def _figures(est: xr.Dataset, out: Path, t_conv, thr_deg: float) -> None:
     ax.legend(fontsize=8)
     ax.set_title("Fig. 5.10 analogue: convergence from a wrong initial phi_h")
     save_figure(fig, out / "fig_5_10.png")
-
-
-def estimate_cli(args) -> int:
-    """Entry point for ``singletrack estimate`` (namespace with scenario, style, bias_model, out, seed)."""
-    m = run_estimate(args.scenario, args.style, args.bias_model, args.out, seed=getattr(args, "seed", 0))
-    rms = ", ".join(f"{k} {v:.2f}" for k, v in m["rms_deg"].items())
-    sd = ", ".join(f"{k} {v:.2f}" for k, v in m["strapdown_rms_deg"].items())
-    print(f"EKF RMS (deg): {rms}\nstrapdown RMS (deg): {sd}\nconvergence time: {m['convergence_time_s']} s, "
-          f"NEES mean {m['nees_mean']:.2f} (dof {m['nees_dof']})\nwrote {args.out}")
-    return 0

@@ -1,4 +1,4 @@
-"""Report of a maneuver OCP: ``solution.nc``, figures and ``result.json``; the ``singletrack maneuver`` CLI helper.
+"""Report of a maneuver OCP: ``solution.nc``, figures and ``result.json`` (``singletrack maneuver``: `solve_maneuver`).
 
 ``result.json`` keys: ``maneuver, status, message, solver, transcription,
 mesh_intervals, final_time_s, lap_time_s, cost, iterations, solve_time_s,
@@ -15,7 +15,7 @@ printed one falls).  On (2.67) the velocity field falls
 NMPC (`singletrack.mpc.nmpc_path.NMPCPathFollowing`, `nmpc_lap`): the
 feedback controller that completes the lap.
 
-``--guess nmpc`` starts the OCP from that NMPC lap (`trajectory_guess`):
+``guess="nmpc"`` (``--guess nmpc``) starts the OCP from that NMPC lap (`trajectory_guess`):
 the plant's states and applied controls at the control instants, the path
 parameter ``tau`` the projection of the rear contact on the curve (the
 OCP's ``e_t = 0``) and ``nu = dtau/dt``.
@@ -30,22 +30,27 @@ has no contact limits).  Measured numbers: docs/reproduction.md (OCP layer).
 from __future__ import annotations
 
 import math
+import os
 import time
-from dataclasses import dataclass, replace
+from collections.abc import Callable
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
+from matplotlib.collections import LineCollection
+from matplotlib.figure import Figure
 
+from singletrack._validate import in_range, one_of
 from singletrack.analysis.io import save_dataset, save_json
-from singletrack.analysis.plots import plot_timeseries
+from singletrack.analysis.plots import plot_timeseries, save_figure
 from singletrack.errors import ConfigError
 from singletrack.models.core import Model
-from singletrack.ocp.maneuvers import MANEUVERS, ManeuverOptions, maneuver_curve, run_maneuver
+from singletrack.ocp.maneuvers import ManeuverOptions, maneuver_curve, run_maneuver
 from singletrack.ocp.ocp import InitialGuess
 from singletrack.ocp.result import OCPResult
 
-__all__ = ["result_summary", "write_report", "maneuver_cli", "add_maneuver_arguments", "baseline_lap",
-           "FeedbackLap", "nmpc_lap", "trajectory_guess", "GUESSES"]
+__all__ = ["result_summary", "write_report", "solve_maneuver", "baseline_lap", "FeedbackLap", "nmpc_lap",
+           "trajectory_guess", "resimulated_path", "GUESSES"]
 
 #: initial guesses of ``singletrack maneuver --guess``: the two of `ManeuverOptions.guess` and the NMPC lap
 GUESSES = ("kinematic", "topp", "nmpc")
@@ -64,7 +69,7 @@ _BASELINE = {
 _NMPC_BASELINE = ("agile-eight-laptime",)
 
 
-def baseline_lap(name: str, lap: "FeedbackLap | None" = None) -> dict:
+def baseline_lap(name: str, lap: FeedbackLap | None = None) -> dict:
     """Feedback baseline on the maneuver's curve: ``{"controller", "lap_time_s", "termination", ...}``.
 
     The velocity field (Sec. 2.6.2) where it completes the lap; on (2.67),
@@ -127,7 +132,7 @@ class FeedbackLap:
     def summary(self) -> dict:
         """JSON-ready description (no dataset)."""
         return {"controller": self.controller, "lap_time_s": self.lap_time_s, "termination": self.termination,
-                "noise": "Sec. 2.6.3 (seed %d)" % self.seed if self.noise else "none",
+                "noise": f"Sec. 2.6.3 (seed {self.seed:d})" if self.noise else "none",
                 "wall_time_s": self.wall_time_s, "physics": self.physics}
 
 
@@ -342,8 +347,10 @@ def write_report(name: str, res: OCPResult, model: Model, out, options: Maneuver
     summary = result_summary(name, res, model, base)
     summary["guess"] = guess
     bt = summary["baseline_time_s"]
-    btxt = f"baseline {bt:.2f} s ({str(summary['baseline_controller']).split(' ')[0]})" if bt is not None else ("baseline: " + str((base or {}).get("termination_detail")
-                                                                           or "not run"))
+    if bt is not None:
+        btxt = f"baseline {bt:.2f} s ({str(summary['baseline_controller']).split(' ')[0]})"
+    else:
+        btxt = "baseline: " + str((base or {}).get("termination_detail") or "not run")
     if options is not None:
         summary["options"] = {k: getattr(options, k) for k in options.__dataclass_fields__}
     try:
@@ -405,17 +412,12 @@ def resimulated_path(res: OCPResult, model: Model, per_interval: int = 10) -> tu
 
 def _plot_path(res: OCPResult, model: Model, name: str, corridor: float, path: Path, title: str) -> None:
     """Plan view: admissible region, the re-simulated motion coloured by speed, the mesh nodes."""
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-    from matplotlib.collections import LineCollection
-
     _, xs = resimulated_path(res, model)
     ix = model.x.index
     X, Y, v = xs[:, ix("X")], xs[:, ix("Y")], xs[:, ix("v_rx")]
     lane = name == "lane-change"
-    fig, ax = plt.subplots(figsize=(9, 3.6) if lane else (6.4, 7.2))
+    fig = Figure(figsize=(9, 3.6) if lane else (6.4, 7.2), layout="tight")
+    ax = fig.subplots()
     for j, e in enumerate(_edges_xy(name, corridor)):
         label = ("cones" if lane else f"corridor +-{corridor:g} m") if j == 0 else None
         ax.plot(e[:, 0], e[:, 1], color="0.45", lw=0.9, label=label)
@@ -436,9 +438,7 @@ def _plot_path(res: OCPResult, model: Model, name: str, corridor: float, path: P
     ax.set_title(title, fontsize=9)
     ax.legend(fontsize=7, loc="best", framealpha=0.7)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
 
 
 def _plot_friction(res: OCPResult, model: Model, path: Path, title: str) -> None:
@@ -449,11 +449,6 @@ def _plot_friction(res: OCPResult, model: Model, path: Path, title: str) -> None
     plus the yaw reaction of (2.5), dynamic load).  Dotted: the slip-law
     force alone over the (2.31) load.
     """
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
     from singletrack.ocp.contact_limits import contact_forces_function, tire_peaks
 
     base = _base_motorcycle(model)
@@ -463,7 +458,8 @@ def _plot_friction(res: OCPResult, model: Model, path: Path, title: str) -> None
     c = {k: np.array(v).ravel() for k, v in contact.map(res.N)(x=xb.T, u=ub.T, p=res.p).items()}
     o = {k: np.asarray(v) for k, v in model.outputs(res.x[:-1], res.u, res.p).items()}
     t = res.t[:-1]
-    fig, ax = plt.subplots(figsize=(7.5, 4.0))
+    fig = Figure(figsize=(7.5, 4.0), layout="tight")
+    ax = fig.subplots()
     for w, R, color in (("f", c["R_f"], "tab:blue"), ("r", c["R_r"], "tab:orange")):
         fz_dyn = np.maximum(c[f"F_{w}z_dyn"], 1e-9)
         total = np.hypot(o[f"F_{w}x"] / mu_x, (o[f"F_{w}y"] + R) / mu_y) / fz_dyn
@@ -476,9 +472,7 @@ def _plot_friction(res: OCPResult, model: Model, path: Path, title: str) -> None
     ax.set_ylabel("friction use [1]")
     ax.set_title(title, fontsize=9)
     ax.legend(fontsize=7, ncol=3, loc="upper center", bbox_to_anchor=(0.5, -0.18))
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
 
 
 def _base_motorcycle(model: Model) -> Model:
@@ -490,78 +484,77 @@ def _base_motorcycle(model: Model) -> Model:
     return motorcycle(options=motorcycle_info(model, "maneuver report").options)
 
 
-def add_maneuver_arguments(parser) -> None:
-    """Arguments of ``singletrack maneuver`` on an `argparse.ArgumentParser`."""
-    parser.add_argument("name", choices=MANEUVERS)
-    parser.add_argument("--out", default=None, help="directory for solution.nc, figures, result.json")
-    parser.add_argument("--solver", default="ipopt", choices=("ipopt", "fatrop", "sqpmethod"))
-    parser.add_argument("--transcription", default="radau", choices=("radau", "hermite-simpson", "multiple-shooting"))
-    parser.add_argument("-N", type=int, default=ManeuverOptions.N, help="mesh intervals")
-    parser.add_argument("--degree", type=int, default=ManeuverOptions.degree, help="Radau degree")
-    parser.add_argument("--corridor", type=float, default=ManeuverOptions.corridor, help="half width w, m")
-    parser.add_argument("--max-iter", type=int, default=ManeuverOptions.max_iter)
-    parser.add_argument("--no-refine", action="store_true", help="no automatic mesh refinement")
-    parser.add_argument("--formulation", default=ManeuverOptions.formulation, choices=("spatial", "time"),
-                        help="independent variable of the laps: the curve parameter (curvilinear coordinates) "
-                             "or time (free final time)")
-    parser.add_argument("--tire", default=ManeuverOptions.tire, choices=("coupled_smooth", "smooth"),
-                        help="tire law of the OCP: smooth coupled (2.61)-(2.62) or smooth Table 2.1 (2.28)-(2.30)")
-    parser.add_argument("--baseline", action="store_true",
-                        help="also simulate the feedback baseline (velocity field; NMPC on agile-eight, ~30-60 s)")
-    parser.add_argument("--guess", default=ManeuverOptions.guess, choices=GUESSES,
-                        help="initial guess: constant speed, point-mass TOPP profile, or a closed-loop lap of the "
-                             "path-following NMPC (laptime maneuvers; ~30-60 s of simulation)")
-    parser.add_argument("--guess-noise", default="dissertation", choices=("dissertation", "none"),
-                        help="measurement noise of the NMPC lap of --guess nmpc (Sec. 2.6.3, seed 0, or none)")
-    parser.add_argument("--nmpc-slip-max", type=float, default=None,
-                        help="slip-ratio limit |lambda_fs|, |lambda_rs| of that NMPC (default NMPCLimits: 0.1; "
-                             "0.03 keeps the plant's normal loads positive on agile-eight)")
-
-
 def _nmpc_options(slip_max: float | None):
     """`NMPCOptions` with both slip-ratio limits at ``slip_max`` (None: the defaults)."""
     if slip_max is None:
         return None
     from singletrack.mpc.nmpc import NMPCLimits, NMPCOptions
 
-    if not (0 < slip_max < 1):
-        raise ConfigError(f"--nmpc-slip-max {slip_max!r}; accepted: (0, 1)")
+    in_range("nmpc_slip_max", slip_max, 0.0, 1.0, closed=(False, False))
     return NMPCOptions(limits=replace(NMPCLimits(), lambda_front_max=slip_max, lambda_rear_max=slip_max))
 
 
-def maneuver_cli(args) -> int:
-    """Run ``singletrack maneuver`` from parsed arguments; 0 when the OCP solved, 1 otherwise."""
+def solve_maneuver(name: str, options: ManeuverOptions | None = None, *, guess: str | None = None,
+                   out: str | os.PathLike | None = None, baseline: bool = False, guess_noise: bool = True,
+                   nmpc_slip_max: float | None = None,
+                   log: Callable[[str], None] | None = None) -> tuple[OCPResult, dict]:
+    """Solve maneuver ``name`` and, with ``out``, write its report (`write_report`).
+
+    Parameters
+    ----------
+    name : str
+        One of `MANEUVERS`.
+    options : ManeuverOptions, optional
+        Of the OCP (default ``ManeuverOptions()``).
+    guess : {"kinematic", "topp", "nmpc"}, optional
+        Initial guess (`GUESSES`; default ``options.guess``).  ``"nmpc"`` (lap maneuvers
+        only) runs the path-following NMPC around the curve first (`nmpc_lap`, ~30-60 s)
+        and starts from its lap (`trajectory_guess`); the lap is also the baseline.
+    out : path, optional
+        Output folder of ``solution.nc``, the figures and ``result.json``; None writes nothing.
+    baseline : bool
+        With ``out``: also simulate the feedback baseline (`baseline_lap`).
+    guess_noise : bool
+        The §2.6.3 measurement noise in the NMPC lap of ``guess="nmpc"`` (seed 0).
+    nmpc_slip_max : float, optional
+        Both slip-ratio limits of that NMPC, in (0, 1) (default `NMPCLimits`: 0.1).
+    log : callable(str), optional
+        Receives a line when the NMPC lap is done.
+
+    Returns
+    -------
+    result : OCPResult
+    summary : dict
+        The ``result.json`` dictionary (`result_summary`, plus ``guess`` and ``options`` with ``out``).
+
+    Raises
+    ------
+    ConfigError
+        Bad options, or ``guess="nmpc"`` on a maneuver without a closed curve.
+    """
     from singletrack.ocp.maneuvers import maneuver_model
 
-    guess = getattr(args, "guess", ManeuverOptions.guess)
-    opts = dict(N=args.N, solver=args.solver, transcription=args.transcription, degree=args.degree,
-                corridor=args.corridor, max_iter=args.max_iter, refine=not getattr(args, "no_refine", False),
-                formulation=getattr(args, "formulation", ManeuverOptions.formulation),
-                tire=getattr(args, "tire", ManeuverOptions.tire))
-    if guess in ("kinematic", "topp"):
-        opts["guess"] = guess
+    options = options if options is not None else ManeuverOptions()
+    guess = one_of("guess", guess if guess is not None else options.guess, GUESSES)
+    if guess != "nmpc":
+        options = replace(options, guess=guess)
     lap, init = None, None
     if guess == "nmpc":
         from singletrack.analysis.scenarios import scenario_reference
 
-        if args.name not in _SCENARIO:
-            raise ConfigError(f"--guess nmpc: {args.name!r} has no closed curve; accepted: {', '.join(_SCENARIO)}")
-        lap = nmpc_lap(args.name, noise=getattr(args, "guess_noise", "dissertation") != "none",
-                       options=_nmpc_options(getattr(args, "nmpc_slip_max", None)))
-        print(f"NMPC lap: {lap.termination}, lap time {lap.lap_time_s} s ({lap.wall_time_s:.1f} s wall)")
-        md = maneuver_model(args.name, ManeuverOptions(**opts))
-        init = trajectory_guess(lap.dataset, md, scenario_reference(_SCENARIO[args.name]))
-    res = run_maneuver(args.name, initial_guess=init, **opts)
-    model = maneuver_model(args.name, ManeuverOptions(**opts))
-    if args.out:
-        summary = write_report(args.name, res, model, args.out, ManeuverOptions(**opts),
-                               baseline=getattr(args, "baseline", False) or lap is not None, lap=lap, guess=guess)
+        if name not in _SCENARIO:
+            raise ConfigError(f"guess = 'nmpc' for maneuver {name!r}, which has no closed curve; "
+                              f"accepted: the maneuvers {', '.join(_SCENARIO)}")
+        lap = nmpc_lap(name, noise=guess_noise, options=_nmpc_options(nmpc_slip_max))
+        if log is not None:
+            log(f"NMPC lap: {lap.termination}, lap time {lap.lap_time_s} s ({lap.wall_time_s:.1f} s wall)")
+        init = trajectory_guess(lap.dataset, maneuver_model(name, options), scenario_reference(_SCENARIO[name]))
+    res = run_maneuver(name, initial_guess=init, **{f.name: getattr(options, f.name) for f in fields(options)})
+    model = maneuver_model(name, options)
+    if out is not None:
+        summary = write_report(name, res, model, out, options, baseline=baseline or lap is not None, lap=lap,
+                               guess=guess)
     else:
-        summary = result_summary(args.name, res, model,
-                                 {**lap.summary(), "scenario": _SCENARIO[args.name]} if lap is not None else None)
-    print(f"{args.name}: {summary['status']} ({summary['message']}), T = {summary['final_time_s']:.4f} s, "
-          f"{summary['iterations']} iterations, {summary['solve_time_s']:.2f} s solve, "
-          f"verify position error {summary['verify_max_position_error_m']:.2e} m, "
-          f"roll {summary['verify_max_roll_error_deg']:.2e} deg; baseline {summary['baseline_time_s']} s "
-          f"({summary['baseline_controller']})")
-    return 0 if res.success else 1
+        summary = result_summary(name, res, model,
+                                 {**lap.summary(), "scenario": _SCENARIO[name]} if lap is not None else None)
+    return res, summary

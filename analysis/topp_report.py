@@ -1,7 +1,6 @@
 """``singletrack topp``: time-optimal speed profile along a named path, with data, figures and a summary.
 
-`topp_cli` takes the parsed arguments of the subcommand (see `add_topp_arguments`)
-and writes into ``--out``:
+`run_topp` solves the profile of a named path and writes into ``out``:
 
 * ``profile.nc`` - the profile on the grid (coordinate ``s``, m): ``v``, ``b``,
   ``a``, ``t``, ``kappa``, ``a_lat``, ``X``, ``Y``, ``mvc_v`` (maximum-velocity
@@ -16,9 +15,9 @@ and writes into ``--out``:
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -29,11 +28,10 @@ from singletrack.analysis.io import save_dataset, save_json
 from singletrack.analysis.plots import save_figure
 from singletrack.errors import ConfigError
 from singletrack.ocp import paths
-from singletrack.ocp.topp import PolygonOptions, TOPPProblem, TOPPProfile, TOPPStatus, _Compiled, solve_topp
+from singletrack.ocp.topp import PolygonOptions, TOPPProblem, TOPPProfile, _Compiled, solve_topp
 from singletrack.ocp.topp_constraints import motorcycle_limits, point_mass_constraints
 
-__all__ = ["PATHS", "named_path", "build_problem", "profile_dataset", "write_report", "topp_cli",
-           "add_topp_arguments"]
+__all__ = ["PATHS", "named_path", "build_problem", "profile_dataset", "write_report", "run_topp"]
 
 PATHS = ("eight", "agile-eight", "general", "eight-25m")
 
@@ -133,7 +131,7 @@ def _figures(problem: TOPPProblem, prof: TOPPProfile, ds: xr.Dataset, out: Path,
 
     fig = Figure(figsize=(8, 0.6 + 0.45 * len(prof.constraint_names)))
     ax = fig.add_subplot()
-    for j, name in enumerate(prof.constraint_names):
+    for j in range(len(prof.constraint_names)):
         on = prof.active[j]
         ax.fill_between(prof.s, j - 0.4, j + 0.4, where=on, step="mid", color=f"C{j}", lw=0)
     ax.set_yticks(range(len(prof.constraint_names)), prof.constraint_names)
@@ -179,43 +177,46 @@ def write_report(problem: TOPPProblem, prof: TOPPProfile, out: Path, *, path_nam
     return result
 
 
-def add_topp_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """The options of ``singletrack topp`` (what the lead wires into cli.py)."""
-    parser.add_argument("--path", choices=list(PATHS), default="eight", help="path (default: %(default)s)")
-    parser.add_argument("--model", choices=["point-mass", "motorcycle"], default="point-mass",
-                        help="vehicle limits (default: %(default)s)")
-    parser.add_argument("--mu", type=float, default=None, metavar="MU",
-                        help="point-mass friction coefficient (default 1) or motorcycle road-friction factor on "
-                             "the Table 2.1 tire peaks (default 1)")
-    parser.add_argument("--grid", type=int, default=1000, metavar="N", help="number of stages (default: %(default)s)")
-    parser.add_argument("--start-speed", type=float, default=0.0, metavar="V0", help="m/s (default: rest)")
-    parser.add_argument("--end-speed", type=float, default=0.0, metavar="V1", help="m/s (default: rest)")
-    parser.add_argument("--periodic", action="store_true", help="flying lap v(0) = v(L) (closed paths)")
-    parser.add_argument("--method", choices=["reachability", "socp", "toppra"], default="reachability",
-                        help="solver (default: %(default)s)")
-    parser.add_argument("--polygon-sides", type=int, default=16, metavar="K", help="toppra's K-gon (default: 16)")
-    parser.add_argument("--out", type=Path, default=None, metavar="DIR", help="output folder (default: results/topp)")
-    return parser
+def run_topp(path: str = "eight", model: str = "point-mass", *, mu: float | None = None, grid: int = 1000,
+             start_speed: float = 0.0, end_speed: float = 0.0, periodic: bool = False,
+             method: str = "reachability", polygon_sides: int = 16,
+             out: str | os.PathLike = "results/topp") -> tuple[TOPPProfile, dict]:
+    """Solve the TOPP of a named path and write its report (`write_report`) into ``out``.
 
+    Parameters
+    ----------
+    path : str
+        One of `PATHS`.
+    model : {"point-mass", "motorcycle"}
+        Vehicle limits (`build_problem`).
+    mu : float, optional
+        Point-mass friction coefficient, or the motorcycle's road-friction factor on the
+        Table 2.1 tire peaks (default 1 for both).
+    grid : int
+        Number of stages.
+    start_speed, end_speed : float
+        Speeds at the ends of the path, m/s (0: rest).
+    periodic : bool
+        Flying lap ``v(0) = v(L)`` (closed paths).
+    method : {"reachability", "socp", "toppra"}
+    polygon_sides : int
+        Sides of the friction polygon of toppra.
+    out : path
+        Output folder.
 
-def topp_cli(args) -> int:
-    """Run ``singletrack topp`` from parsed arguments; 0 if optimal, 1 if infeasible or failed.
+    Returns
+    -------
+    profile : TOPPProfile
+        The solution (an infeasible problem is reported in ``profile.status``, not raised).
+    result : dict
+        The content of ``result.json``.
 
-    Raises `ConfigError` (which the CLI reports with exit status 2) on bad options.
+    Raises
+    ------
+    ConfigError
+        Bad options.
     """
-    out = Path(args.out) if getattr(args, "out", None) is not None else Path("results") / "topp"
-    problem, limits = build_problem(args.path, args.model, args.mu, args.grid, args.start_speed, args.end_speed,
-                                    getattr(args, "periodic", False))
-    prof = solve_topp(problem, args.method, polygon=PolygonOptions(getattr(args, "polygon_sides", 16)))
-    write_report(problem, prof, out, path_name=args.path, model=args.model, mu=args.mu, limits=limits)
-    where = "" if prof.infeasible_index is None else f" (first infeasible grid point {prof.infeasible_index})"
-    print(f"topp {args.path} {args.model} {prof.method} N={problem.n}: {prof.status.value}{where}; "
-          f"lap time {prof.lap_time:.4f} s, v_max {prof.v.max():.3f} m/s, solve {1e3 * prof.solve_time:.2f} ms "
-          f"-> {out}")
-    return 0 if prof.status is TOPPStatus.OPTIMAL else 1
-
-
-if __name__ == "__main__":  # pragma: no cover
-    import sys
-
-    sys.exit(topp_cli(add_topp_arguments(argparse.ArgumentParser(prog="singletrack topp")).parse_args()))
+    problem, limits = build_problem(path, model, mu, grid, start_speed, end_speed, periodic)
+    prof = solve_topp(problem, method, polygon=PolygonOptions(polygon_sides))
+    result = write_report(problem, prof, Path(out), path_name=path, model=model, mu=mu, limits=limits)
+    return prof, result

@@ -4,10 +4,9 @@ Run: .venv/bin/python bench/fig_4_13.py
 """
 
 from pathlib import Path
-from types import SimpleNamespace
 
-from singletrack.analysis.contact_report import contact_cli
+from singletrack.analysis.contact_report import write_contact_figures
 
 if __name__ == "__main__":
     out = Path(__file__).resolve().parent / "results" / "contact_figs"
-    raise SystemExit(contact_cli(SimpleNamespace(fx=[44.5, 89.0, 133.5], fy=[44.5, 89.0, 133.5], out=out)))
+    write_contact_figures(out, fx=[44.5, 89.0, 133.5], fy=[44.5, 89.0, 133.5])

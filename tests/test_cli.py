@@ -89,3 +89,55 @@ def test_topp_command_writes_result_with_stable_keys(tmp_path, capsys):
     # Point mass, mu = 1, rest to rest on (2.66): the SOCP reference at N = 1000 is 20.398 s (bench/topp.py);
     # a coarser grid cannot be more than ~0.5% off that.
     assert result["lap_time_s"] == pytest.approx(20.398, rel=5e-3)
+
+
+# Modules that `singletrack --help` must not load: the numerics behind the commands (cli/: heavy imports
+# sit inside each command's handler).
+HEAVY_MODULES = ("casadi", "numpy", "scipy", "xarray", "matplotlib", "singletrack.models", "singletrack.ocp",
+                 "singletrack.mpc", "singletrack.analysis")
+
+
+def test_help_imports_no_numerics():
+    from singletrack.cli import COMMANDS
+
+    code = (
+        "import sys\n"
+        "from singletrack.cli import main\n"
+        "for argv in [['--help']] + [[c, '--help'] for c in sys.argv[1:]]:\n"
+        "    try:\n"
+        "        main(argv)\n"
+        "    except SystemExit:\n"
+        "        pass\n"
+        f"print('loaded:', *[m for m in {HEAVY_MODULES!r} if m in sys.modules])\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code, *(c.NAME for c in COMMANDS)], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip().splitlines()[-1] == "loaded:"
+
+
+def test_copied_choices_and_defaults_match_the_library():
+    """cli/ keeps its own copies of choices and defaults so that --help imports no numerics."""
+    from dataclasses import fields
+
+    from singletrack.analysis import compare, contact_report, doa_report, maneuver_report, rides, scenarios, topp_report
+    from singletrack.cli import closed_loop as cli_closed_loop
+    from singletrack.cli import compare as cli_compare
+    from singletrack.cli import contact as cli_contact
+    from singletrack.cli import doa as cli_doa
+    from singletrack.cli import estimate as cli_estimate
+    from singletrack.cli import maneuver as cli_maneuver
+    from singletrack.cli import topp as cli_topp
+    from singletrack.ocp.maneuvers import MANEUVERS, ManeuverOptions
+
+    assert cli_compare.SCENARIOS == compare.COMPARE_SCENARIOS and cli_compare.CONTROLLERS == compare.CONTROLLERS
+    assert cli_closed_loop.SCENARIOS == tuple(scenarios.SCENARIOS)
+    assert cli_maneuver.MANEUVERS == MANEUVERS and cli_maneuver.GUESSES == maneuver_report.GUESSES
+    defaults = {f.name: f.default for f in fields(ManeuverOptions)}
+    assert {k: defaults[k] for k in cli_maneuver.DEFAULTS} == cli_maneuver.DEFAULTS
+    assert set(cli_maneuver.OPTION_FIELDS) <= set(defaults)
+    assert cli_topp.PATHS == topp_report.PATHS
+    assert cli_contact.FORCES == contact_report.FORCES and cli_contact.BENDING_SIGNS == contact_report.BENDING_SIGNS
+    assert cli_doa.SYSTEMS == doa_report.SYSTEMS and cli_doa.METHODS == doa_report.METHODS
+    assert set(doa_report.METHODS) == {m for ms in doa_report.METHODS_BY_SYSTEM.values() for m in ms}
+    assert cli_estimate.SCENARIOS == rides.SCENARIOS and cli_estimate.STYLES == rides.STYLES

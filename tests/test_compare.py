@@ -33,13 +33,14 @@ from singletrack.analysis.compare import (
     run_case,
     run_compare,
     run_success,
+    runner,
 )
-from singletrack.mpc.filtered import FilteredController
 from singletrack.analysis.compare_report import _ROWS, comparison_table, robustness_table
 from singletrack.analysis.metrics import METRIC_KEYS
 from singletrack.errors import ConfigError
 from singletrack.models import motorcycle
 from singletrack.models.ch2_motorcycle import motorcycle_state
+from singletrack.mpc.filtered import FilteredController
 from singletrack.mpc.nmpc import NMPCOptions
 
 # Relative round-off of a few floating-point operations on O(1)-O(1e4) numbers.
@@ -178,7 +179,7 @@ def test_a_controller_that_raises_is_a_failed_run(monkeypatch):
     def broken(*args, **kwargs):
         raise RuntimeError("solver exploded")
 
-    monkeypatch.setattr(compare, "_make_controller", broken)
+    monkeypatch.setattr(runner, "_make_controller", broken)
     r = run_case("eight-path", "nmpc", NOMINAL, t_final=T_SHORT)
     assert r.dataset is None and r.metrics["termination"] == "exception"
     assert r.metrics["success"] is False and "RuntimeError" in r.metrics["success_reason"]
@@ -251,7 +252,8 @@ def test_tables_render_missing_values():
 def test_cli_helpers_parse_and_run(tmp_path, capsys):
     import argparse
 
-    from singletrack.analysis.compare_report import add_compare_arguments, compare_cli
+    from singletrack.cli.compare import add_arguments as add_compare_arguments
+    from singletrack.cli.compare import run as compare_cli
 
     parser = argparse.ArgumentParser()
     add_compare_arguments(parser)
@@ -277,15 +279,15 @@ def test_nmpc_is_path_following_on_the_path_scenarios(monkeypatch):
         def step(self, t, y):
             pass
 
-    monkeypatch.setattr(compare, "NMPCPathFollowing", type("NMPCPathFollowing", (Fake,), {}))
-    monkeypatch.setattr(compare, "NMPCTracking", type("NMPCTracking", (Fake,), {}))
+    monkeypatch.setattr(runner, "NMPCPathFollowing", type("NMPCPathFollowing", (Fake,), {}))
+    monkeypatch.setattr(runner, "NMPCTracking", type("NMPCTracking", (Fake,), {}))
     o = CompareOptions()
-    made = [compare._make_controller("nmpc", sc, motorcycle(tire="piecewise"), None, o)
+    made = [runner._make_controller("nmpc", sc, motorcycle(tire="piecewise"), None, o)
             for sc in ("eight-tracking", "eight-path", "agile-eight")]
     assert [b[0] for b in built] == ["NMPCTracking", "NMPCPathFollowing", "NMPCPathFollowing"]
     # by default the NMPC sees the filtered state (CompareOptions.nmpc_filter), the baselines the raw one
     assert all(isinstance(c, FilteredController) and isinstance(c.controller, Fake) for c in made)
-    assert isinstance(compare._make_controller("nmpc", "eight-tracking", motorcycle(tire="piecewise"), None,
+    assert isinstance(runner._make_controller("nmpc", "eight-tracking", motorcycle(tire="piecewise"), None,
                                                CompareOptions(nmpc_filter=False)), Fake)
     assert not compare.nmpc_is_path_following("eight-path", CompareOptions(nmpc_path_following=False))
     assert compare.quick_options().nmpc.horizon == compare.QUICK_NMPC_HORIZON  # the quick demo's shorter horizon
@@ -305,7 +307,7 @@ def test_normal_load_stats_find_the_first_negative_load():
     t = np.arange(6) * 0.02
     ds = xr.Dataset({"F_fz": ("time", [900.0, 800.0, 10.0, -5.0, 30.0, 40.0]),
                      "F_rz": ("time", [1000.0, 1100.0, 1200.0, 1300.0, -1.0, 1.0])}, coords={"time": t})
-    stats = compare._normal_load_stats(ds)
+    stats = compare.normal_load_stats(ds)
     assert stats["wheel_lift_time_s"] == pytest.approx(0.06) and stats["min_normal_load_N"] == -5.0
-    ok = compare._normal_load_stats(ds.clip(min=1.0))
+    ok = compare.normal_load_stats(ds.clip(min=1.0))
     assert ok["wheel_lift_time_s"] is None and ok["min_normal_load_N"] == 1.0

@@ -2,8 +2,8 @@
 
 from types import SimpleNamespace
 
-from singletrack.analysis.contact_report import contact_cli
 from singletrack.analysis.io import load_json
+from singletrack.cli.contact import run as contact_cli
 
 
 def test_contact_cli_writes_figures(tmp_path):

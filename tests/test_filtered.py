@@ -155,9 +155,10 @@ def test_validation_errors():
 def test_filtered_nmpc_survives_three_times_the_noise():
     """eight-tracking, noise x3, seed 0 (the NMPC without the filter falls at 3.55 s): completes."""
     from singletrack.analysis import compare as C
+    from singletrack.analysis.compare import runner
     from singletrack.mpc.nmpc import NMPCTracking
 
-    orig = C._make_controller
+    orig = runner._make_controller
 
     def make(kind, scenario, plant, reference, options):
         ctrl = orig(kind, scenario, plant, reference, options)
@@ -168,7 +169,7 @@ def test_filtered_nmpc_survives_three_times_the_noise():
         return ctrl
 
     mp = pytest.MonkeyPatch()
-    mp.setattr(C, "_make_controller", make)
+    mp.setattr(runner, "_make_controller", make)
     try:
         case = next(c for c in C.ROBUSTNESS_CASES if c.name == "noise-x3")
         m = C.run_case("eight-tracking", "nmpc", case, seed=0, t_final=6.0).metrics

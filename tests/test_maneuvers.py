@@ -323,7 +323,8 @@ def test_trajectory_guess_rejects_a_partial_lap(agile):
 def test_maneuver_cli_accepts_the_nmpc_guess():
     import argparse
 
-    from singletrack.analysis.maneuver_report import GUESSES, add_maneuver_arguments
+    from singletrack.analysis.maneuver_report import GUESSES
+    from singletrack.cli.maneuver import add_arguments as add_maneuver_arguments
 
     ap = argparse.ArgumentParser()
     add_maneuver_arguments(ap)

@@ -239,7 +239,8 @@ def test_topp_cli_writes_profile_figures_and_result(tmp_path):
     import json
 
     from singletrack.analysis.io import load_dataset
-    from singletrack.analysis.topp_report import add_topp_arguments, topp_cli
+    from singletrack.cli.topp import add_arguments as add_topp_arguments
+    from singletrack.cli.topp import run as topp_cli
 
     parser = add_topp_arguments(argparse.ArgumentParser())
     args = parser.parse_args(["--path", "agile-eight", "--grid", "200", "--out", str(tmp_path)])

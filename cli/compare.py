@@ -1,0 +1,60 @@
+"""``singletrack compare``: NMPC vs EIC vs velocity field on the eight scenarios, with a robustness set."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from singletrack.cli.arguments import add_out, integer, positive
+
+NAME = "compare"
+HELP = "NMPC vs EIC vs velocity field, side by side, with a robustness set"
+DESCRIPTION = ("Runs every controller on the same plant, noise, start and actuator limits; writes report.md, "
+               "overlay figures and comparison.json.")
+#: `singletrack.analysis.compare.COMPARE_SCENARIOS` and `CONTROLLERS` (copied: --help imports no numerics).
+SCENARIOS = ("eight-tracking", "eight-path", "agile-eight")
+CONTROLLERS = ("nmpc", "eic", "velocity-field")
+
+
+def add_arguments(parser):
+    """The options of ``singletrack compare``; returns ``parser``."""
+    parser.add_argument("--scenario", default="all", choices=(*SCENARIOS, "all"),
+                        help="scenario, or all three (default: %(default)s; with --quick: eight-tracking)")
+    parser.add_argument("--quick", action="store_true",
+                        help="demo size: 6 s per run, one scenario, 4 robustness cases, NMPC horizon 20 "
+                             "(under 3 minutes)")
+    parser.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS,
+                        help="controllers to compare (default: all three)")
+    parser.add_argument("--no-robustness", action="store_true", help="skip the robustness set")
+    parser.add_argument("--t-final", type=positive("--t-final", "s"), default=None, metavar="S",
+                        help="simulated time of the nominal runs, s (default: the scenario's, 6 s with --quick)")
+    parser.add_argument("--robustness-t-final", type=positive("--robustness-t-final", "s"), default=None,
+                        metavar="S", help="simulated time of the robustness runs, s (default: one reference "
+                                          "period, at most the nominal time)")
+    parser.add_argument("--max-run-wall", type=positive("--max-run-wall", "s"), default=None, metavar="S",
+                        help="wall-clock budget per run, s; a run past it is stopped and counted as failed")
+    parser.add_argument("--seed", type=integer("--seed", minimum=0), default=0,
+                        help="noise seed of every run (default: %(default)s)")
+    add_out(parser, None, "results/compare, results/demo with --quick")
+    return parser
+
+
+def run(args) -> int:
+    """Run the comparison (`singletrack.analysis.compare.run_compare`), print the outcomes; exit status 0."""
+    from dataclasses import replace
+
+    from singletrack.analysis.compare import CompareOptions, quick_options, run_compare
+    from singletrack.analysis.compare_report import summary_lines
+
+    out = args.out or Path("results") / ("demo" if args.quick else "compare")
+    t0 = time.perf_counter()
+    options = quick_options() if args.quick else CompareOptions()
+    options = replace(options, t_final=args.t_final if args.t_final is not None else options.t_final,
+                      robustness_t_final=args.robustness_t_final,
+                      max_run_wall_s=args.max_run_wall if args.max_run_wall is not None else options.max_run_wall_s)
+    data = run_compare(args.scenario, out, quick=args.quick, seed=args.seed, controllers=tuple(args.controllers),
+                       robustness=not args.no_robustness, options=options)
+    for line in summary_lines(data, args.controllers):
+        print(line)
+    print(f"wrote {out}/report.md and comparison.json in {time.perf_counter() - t0:.0f} s")
+    return 0

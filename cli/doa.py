@@ -1,0 +1,34 @@
+"""``singletrack doa``: domain of attraction of a balance controller (Ch.3) or of the reversed Van der Pol."""
+
+from __future__ import annotations
+
+from singletrack.cli.arguments import add_out, positive
+
+NAME = "doa"
+HELP = "domain of attraction of a balance controller (Ch.3) or reversed Van der Pol"
+DESCRIPTION = ("Region estimates: analytic (3.11), sampling, SOS certificate, reachability; writes region.json and "
+               "region.png.")
+#: `singletrack.analysis.doa_report.SYSTEMS` and `METHODS` (copied: --help imports no numerics).
+SYSTEMS = ("stationary-bicycle", "gyro-bicycle", "rider-bicycle", "van-der-pol")
+METHODS = ("analytic", "sampling", "sos", "reachability")
+
+
+def add_arguments(parser):
+    """The options of ``singletrack doa``; returns ``parser``."""
+    parser.add_argument("--system", choices=SYSTEMS, required=True)
+    parser.add_argument("--method", choices=METHODS, default="sampling")
+    parser.add_argument("--K", type=positive("--K"), default=20.0, help="SMC gain of (3.9)")
+    parser.add_argument("--lam", type=positive("--lam"), default=1.0, help="SMC surface slope of (3.9)")
+    add_out(parser, "results/doa")
+    return parser
+
+
+def run(args) -> int:
+    """Estimate and write the region (`singletrack.analysis.doa_report.run_doa`); exit status 0.
+
+    A method the system does not support raises `ConfigError` (status 2).
+    """
+    from singletrack.analysis.doa_report import run_doa
+
+    run_doa(args.system, args.method, args.out, K=args.K, lam=args.lam)
+    return 0

@@ -1,0 +1,69 @@
+"""``singletrack maneuver``: minimum-time maneuver OCPs of the Ch.2 motorcycle (direct collocation)."""
+
+from __future__ import annotations
+
+from singletrack.cli.arguments import integer, positive
+
+NAME = "maneuver"
+HELP = "minimum-time maneuver OCP of the Ch.2 motorcycle"
+DESCRIPTION = ("Direct-collocation minimum-time maneuvers; writes solution.nc, figures and result.json. "
+               "Exit status 0 when the OCP solved, 1 otherwise.")
+#: `singletrack.ocp.maneuvers.MANEUVERS` and `singletrack.analysis.maneuver_report.GUESSES`, and below the
+#: defaults of `ManeuverOptions` (copied: --help imports no numerics; tests/test_cli.py checks the copies).
+MANEUVERS = ("agile-eight-laptime", "eight-laptime", "lane-change")
+GUESSES = ("kinematic", "topp", "nmpc")
+DEFAULTS = {"N": 40, "degree": 3, "corridor": 1.5, "max_iter": 2000, "solver": "ipopt", "transcription": "radau",
+            "formulation": "spatial", "tire": "coupled_smooth", "guess": "kinematic"}
+#: Arguments that are fields of `ManeuverOptions` (``refine`` is ``not --no-refine``).
+OPTION_FIELDS = ("N", "solver", "transcription", "degree", "corridor", "max_iter", "formulation", "tire")
+
+
+def add_arguments(parser):
+    """The options of ``singletrack maneuver``; returns ``parser``."""
+    d = DEFAULTS
+    parser.add_argument("name", choices=MANEUVERS)
+    parser.add_argument("--out", default=None, help="directory for solution.nc, figures, result.json")
+    parser.add_argument("--solver", default=d["solver"], choices=("ipopt", "fatrop", "sqpmethod"))
+    parser.add_argument("--transcription", default=d["transcription"],
+                        choices=("radau", "hermite-simpson", "multiple-shooting"))
+    parser.add_argument("-N", type=integer("-N"), default=d["N"], help="mesh intervals")
+    parser.add_argument("--degree", type=integer("--degree"), default=d["degree"], help="Radau degree")
+    parser.add_argument("--corridor", type=positive("--corridor", "m"), default=d["corridor"],
+                        help="half width w, m")
+    parser.add_argument("--max-iter", type=integer("--max-iter"), default=d["max_iter"])
+    parser.add_argument("--no-refine", action="store_true", help="no automatic mesh refinement")
+    parser.add_argument("--formulation", default=d["formulation"], choices=("spatial", "time"),
+                        help="independent variable of the laps: the curve parameter (curvilinear coordinates) "
+                             "or time (free final time)")
+    parser.add_argument("--tire", default=d["tire"], choices=("coupled_smooth", "smooth"),
+                        help="tire law of the OCP: smooth coupled (2.61)-(2.62) or smooth Table 2.1 (2.28)-(2.30)")
+    parser.add_argument("--baseline", action="store_true",
+                        help="also simulate the feedback baseline (velocity field; NMPC on agile-eight, ~30-60 s)")
+    parser.add_argument("--guess", default=d["guess"], choices=GUESSES,
+                        help="initial guess: constant speed, point-mass TOPP profile, or a closed-loop lap of the "
+                             "path-following NMPC (laptime maneuvers; ~30-60 s of simulation)")
+    parser.add_argument("--guess-noise", default="dissertation", choices=("dissertation", "none"),
+                        help="measurement noise of the NMPC lap of --guess nmpc (Sec. 2.6.3, seed 0, or none)")
+    parser.add_argument("--nmpc-slip-max", type=positive("--nmpc-slip-max"), default=None,
+                        help="slip-ratio limit |lambda_fs|, |lambda_rs| of that NMPC (default NMPCLimits: 0.1; "
+                             "0.03 keeps the plant's normal loads positive on agile-eight)")
+    return parser
+
+
+def run(args) -> int:
+    """Solve and report the maneuver (`singletrack.analysis.maneuver_report.solve_maneuver`).
+
+    Exit status 0 when the OCP solved, 1 otherwise.
+    """
+    from singletrack.analysis.maneuver_report import solve_maneuver
+    from singletrack.ocp.maneuvers import ManeuverOptions
+
+    options = ManeuverOptions(refine=not args.no_refine, **{k: getattr(args, k) for k in OPTION_FIELDS})
+    res, summary = solve_maneuver(args.name, options, guess=args.guess, out=args.out, baseline=args.baseline,
+                                  guess_noise=args.guess_noise != "none", nmpc_slip_max=args.nmpc_slip_max, log=print)
+    print(f"{args.name}: {summary['status']} ({summary['message']}), T = {summary['final_time_s']:.4f} s, "
+          f"{summary['iterations']} iterations, {summary['solve_time_s']:.2f} s solve, "
+          f"verify position error {summary['verify_max_position_error_m']:.2e} m, "
+          f"roll {summary['verify_max_roll_error_deg']:.2e} deg; baseline {summary['baseline_time_s']} s "
+          f"({summary['baseline_controller']})")
+    return 0 if res.success else 1

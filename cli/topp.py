@@ -1,0 +1,54 @@
+"""``singletrack topp``: time-optimal speed profile along a path (reachability, SOCP, toppra)."""
+
+from __future__ import annotations
+
+from singletrack.cli.arguments import add_out, integer, nonnegative, positive
+
+NAME = "topp"
+HELP = "time-optimal speed profile along a path (TOPP)"
+DESCRIPTION = ("Fastest speed profile under friction-ellipse, lean, load-transfer, speed and power limits; writes "
+               "profile.nc, speed.png, gg.png, active.png, result.json.")
+#: `singletrack.analysis.topp_report.PATHS` (copied: --help imports no numerics).
+PATHS = ("eight", "agile-eight", "general", "eight-25m")
+MODELS = ("point-mass", "motorcycle")
+METHODS = ("reachability", "socp", "toppra")
+
+
+def add_arguments(parser):
+    """The options of ``singletrack topp``; returns ``parser``."""
+    parser.add_argument("--path", choices=PATHS, default="eight", help="path (default: %(default)s)")
+    parser.add_argument("--model", choices=MODELS, default="point-mass", help="vehicle limits (default: %(default)s)")
+    parser.add_argument("--mu", type=positive("--mu"), default=None, metavar="MU",
+                        help="point-mass friction coefficient (default 1) or motorcycle road-friction factor on "
+                             "the Table 2.1 tire peaks (default 1)")
+    parser.add_argument("--grid", type=integer("--grid"), default=1000, metavar="N",
+                        help="number of stages (default: %(default)s)")
+    parser.add_argument("--start-speed", type=nonnegative("--start-speed", "m/s"), default=0.0, metavar="V0",
+                        help="m/s (default: rest)")
+    parser.add_argument("--end-speed", type=nonnegative("--end-speed", "m/s"), default=0.0, metavar="V1",
+                        help="m/s (default: rest)")
+    parser.add_argument("--periodic", action="store_true", help="flying lap v(0) = v(L) (closed paths)")
+    parser.add_argument("--method", choices=METHODS, default="reachability", help="solver (default: %(default)s)")
+    parser.add_argument("--polygon-sides", type=integer("--polygon-sides"), default=16, metavar="K",
+                        help="toppra's K-gon (default: 16)")
+    add_out(parser, "results/topp")
+    return parser
+
+
+def run(args) -> int:
+    """Solve and report the profile (`singletrack.analysis.topp_report.run_topp`).
+
+    Exit status 0 if optimal, 1 if infeasible or failed; bad options raise `ConfigError` (status 2).
+    """
+    from singletrack.analysis.topp_report import run_topp
+    from singletrack.ocp.topp import TOPPStatus
+
+    out = args.out
+    prof, result = run_topp(args.path, args.model, mu=args.mu, grid=args.grid, start_speed=args.start_speed,
+                            end_speed=args.end_speed, periodic=args.periodic, method=args.method,
+                            polygon_sides=args.polygon_sides, out=out)
+    where = "" if prof.infeasible_index is None else f" (first infeasible grid point {prof.infeasible_index})"
+    print(f"topp {args.path} {args.model} {prof.method} N={result['grid']}: {prof.status.value}{where}; "
+          f"lap time {prof.lap_time:.4f} s, v_max {prof.v.max():.3f} m/s, solve {1e3 * prof.solve_time:.2f} ms "
+          f"-> {out}")
+    return 0 if prof.status is TOPPStatus.OPTIMAL else 1
