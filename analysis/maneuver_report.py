@@ -57,7 +57,7 @@ GUESSES = ("kinematic", "topp", "nmpc")
 
 #: maneuver -> scenario of `singletrack.analysis.scenarios` whose reference is the maneuver's curve
 _SCENARIO = {"agile-eight-laptime": "agile-eight", "eight-laptime": "eight-path"}
-#: control period (s) and plant step (s) of the NMPC closed loop (as bench/nmpc_path.py and analysis/compare.py)
+#: control period (s) and plant step (s) of the NMPC closed loop (as bench/nmpc_path.py and analysis/compare/)
 _NMPC_PERIOD, _NMPC_DT = 0.02, 0.005
 
 #: maneuver -> (scenario of `singletrack.analysis.scenarios`, run_scenario overrides) of the velocity-field baseline
