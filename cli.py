@@ -173,7 +173,7 @@ def _simulate(args) -> int:
     from singletrack.analysis.plots import plot_timeseries, plot_xy
     from singletrack.models import motorcycle
     from singletrack.models.core import IntegratorOptions
-    from singletrack.mpc.simulate import MeasurementNoise, roll_limit, simulate
+    from singletrack.mpc.simulation import MeasurementNoise, roll_limit, simulate
     from singletrack.mpc.steer_step import SteerStepController, SteerStepOptions
 
     out = args.out or Path("results") / "simulate"

@@ -91,7 +91,7 @@ from singletrack.mpc.eic import EICTracking
 from singletrack.mpc.filtered import FilteredController, ModelStateFilter, StateFilterOptions
 from singletrack.mpc.nmpc import NMPCLimits, NMPCOptions, NMPCTracking, NMPCWeights
 from singletrack.mpc.nmpc_path import NMPCPathFollowing
-from singletrack.mpc.simulate import MeasurementNoise, Termination, roll_limit, simulate
+from singletrack.mpc.simulation import MeasurementNoise, Termination, roll_limit, simulate
 from singletrack.mpc.velocity_field import VelocityFieldOptions, VelocityFieldPathFollowing
 
 __all__ = [

@@ -192,7 +192,7 @@ def nmpc_lap(name: str = "agile-eight-laptime", *, noise: bool = True, seed: int
     from singletrack.analysis.scenarios import SCENARIOS, scenario_initial_state, scenario_reference
     from singletrack.models import IntegratorOptions, motorcycle
     from singletrack.mpc.nmpc_path import NMPCPathFollowing
-    from singletrack.mpc.simulate import MeasurementNoise, roll_limit, simulate
+    from singletrack.mpc.simulation import MeasurementNoise, roll_limit, simulate
 
     if name not in _SCENARIO:
         raise ConfigError(f"nmpc_lap: maneuver {name!r} has no closed curve; accepted: {', '.join(_SCENARIO)}")

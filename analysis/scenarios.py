@@ -32,7 +32,7 @@ from singletrack.errors import ConfigError
 from singletrack.models import IntegratorOptions, motorcycle
 from singletrack.models.ch2_motorcycle import motorcycle_state, steady_turn
 from singletrack.mpc.eic import EICTracking
-from singletrack.mpc.simulate import MeasurementNoise, roll_limit, simulate
+from singletrack.mpc.simulation import MeasurementNoise, roll_limit, simulate
 from singletrack.mpc.velocity_field import VelocityFieldOptions, VelocityFieldPathFollowing
 from singletrack.ocp import paths
 

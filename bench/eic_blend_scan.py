@@ -15,7 +15,7 @@ from singletrack.analysis.metrics import scenario_metrics
 from singletrack.models import IntegratorOptions, motorcycle
 from singletrack.models.ch2_motorcycle import steady_turn
 from singletrack.mpc.eic import EICGains, EICTracking
-from singletrack.mpc.simulate import MeasurementNoise, roll_limit, simulate
+from singletrack.mpc.simulation import MeasurementNoise, roll_limit, simulate
 from singletrack.ocp.paths import eight_25m_trajectory
 
 

@@ -15,7 +15,7 @@ from pathlib import Path
 from singletrack.models import IntegratorOptions, motorcycle
 from singletrack.models.ch2_motorcycle import steady_turn
 from singletrack.mpc.eic import EICGains, EICTracking
-from singletrack.mpc.simulate import simulate
+from singletrack.mpc.simulation import simulate
 from singletrack.ocp.paths import circle_trajectory
 
 

@@ -15,7 +15,7 @@ from singletrack.analysis.plots import save_figure
 from singletrack.models.core import IntegratorOptions
 from singletrack.models.gyro_bicycle import gyro_bicycle
 from singletrack.mpc.balance import GyroEnergyShaping, GyroOptions
-from singletrack.mpc.simulate import simulate
+from singletrack.mpc.simulation import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 

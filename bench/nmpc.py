@@ -34,7 +34,7 @@ from singletrack.analysis import scenarios
 from singletrack.analysis.io import save_json
 from singletrack.models import IntegratorOptions, motorcycle
 from singletrack.mpc.nmpc import NMPCOptions, NMPCTracking
-from singletrack.mpc.simulate import MeasurementNoise, roll_limit, simulate
+from singletrack.mpc.simulation import MeasurementNoise, roll_limit, simulate
 
 CONTROL_PERIOD = 0.02  # s, 50 Hz (§2.6)
 PREDICTION_TIRE = {"piecewise": "smooth", "coupled": "coupled_smooth"}

@@ -36,7 +36,7 @@ from singletrack.analysis.scenarios import SCENARIOS, scenario_initial_state, sc
 from singletrack.models import IntegratorOptions, motorcycle
 from singletrack.mpc.nmpc import NMPCOptions, NMPCTracking
 from singletrack.mpc.nmpc_path import NMPCPathFollowing, PathFollowingOptions, project_on_path
-from singletrack.mpc.simulate import MeasurementNoise, roll_limit, simulate
+from singletrack.mpc.simulation import MeasurementNoise, roll_limit, simulate
 from singletrack.mpc.velocity_field import VelocityFieldOptions, VelocityFieldPathFollowing
 
 PERIOD = 0.02  # control period, s

@@ -27,7 +27,7 @@ from singletrack.analysis.metrics import scenario_metrics
 from singletrack.models import IntegratorOptions, motorcycle
 from singletrack.mpc.eic import EICTracking
 from singletrack.mpc.nmpc import NMPCOptions, NMPCTracking
-from singletrack.mpc.simulate import MeasurementNoise, roll_limit, simulate
+from singletrack.mpc.simulation import MeasurementNoise, roll_limit, simulate
 
 PREDICTION_TIRE = {"piecewise": "smooth", "coupled": "coupled_smooth"}
 

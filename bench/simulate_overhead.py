@@ -20,7 +20,7 @@ import numpy as np
 from singletrack.analysis.io import save_json
 from singletrack.models.core import Model
 from singletrack.mpc.controller import ConstantControl
-from singletrack.mpc.simulate import MeasurementNoise, simulate
+from singletrack.mpc.simulation import MeasurementNoise, simulate
 
 
 def oscillator() -> Model:

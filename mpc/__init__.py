@@ -1,7 +1,7 @@
 """Everything that runs inside a control loop: the simulator, the Controller protocol, controllers.
 
 simulate, MeasurementNoise, Disturbance
-    The closed-loop simulator (`singletrack.mpc.simulate`).
+    The closed-loop simulator (`singletrack.mpc.simulation`).
 Controller, Measurement, FeedForward, ConstantControl
     The controller protocol and open-loop controllers (`singletrack.mpc.controller`).
 EICTracking
@@ -22,6 +22,7 @@ DiscreteEKF, run_rider_filter, strapdown
 """
 
 from singletrack.mpc.controller import ConstantControl, Controller, FeedForward, Measurement
+from singletrack.mpc.eic import EICGains, EICLimits, EICTracking
 from singletrack.mpc.estimation import (
     DiscreteEKF,
     EKFOptions,
@@ -31,11 +32,10 @@ from singletrack.mpc.estimation import (
     run_rider_filter,
     strapdown,
 )
-from singletrack.mpc.eic import EICGains, EICLimits, EICTracking
 from singletrack.mpc.filtered import FilteredController, ModelStateFilter, StateFilterOptions
 from singletrack.mpc.nmpc import NMPCOptions, NMPCTracking
 from singletrack.mpc.nmpc_path import NMPCPathFollowing, PathFollowingOptions
-from singletrack.mpc.simulate import Disturbance, MeasurementNoise, SimulationWarning, Termination, simulate
+from singletrack.mpc.simulation import Disturbance, MeasurementNoise, SimulationWarning, Termination, simulate
 from singletrack.mpc.steer_step import SteerStepController, SteerStepOptions
 from singletrack.mpc.velocity_field import VelocityFieldOptions, VelocityFieldPathFollowing
 

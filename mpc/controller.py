@@ -6,7 +6,7 @@ open-loop `FeedForward`) implements `Controller`:
 * ``reset(t0, x0)`` starts it at time ``t0`` (s) from the true initial state
   ``x0`` (shape (n_x,)); a controller may ignore ``x0`` (an estimator would
   take it as its prior).
-* ``step(t, y) -> (u, info)`` is called by `singletrack.mpc.simulate.simulate`
+* ``step(t, y) -> (u, info)`` is called by `singletrack.mpc.simulation.simulate`
   once per control period with a `Measurement` ``y`` and returns the control
   ``u`` (shape (n_u,), units of ``model.u``) and an ``info`` dict. Optimizers
   report ``solve_time`` (s), ``status`` and ``iterations``; baselines may add

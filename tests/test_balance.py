@@ -12,7 +12,7 @@ from singletrack.models.rider_bicycle import printed_f1, rider_bicycle
 from singletrack.models.stationary_bicycle import phi_b_max_static, stationary_bicycle
 from singletrack.mpc.balance import HSMCOptions, HierarchicalSMC, SlidingModeSteering
 from singletrack.mpc.ndob import DisturbanceObserver, NDOBOptions
-from singletrack.mpc.simulate import Disturbance, simulate
+from singletrack.mpc.simulation import Disturbance, simulate
 
 RNG = np.random.default_rng(1)
 

@@ -10,7 +10,7 @@ from singletrack.errors import ConfigError
 from singletrack.models import IntegratorOptions, load_params, motorcycle
 from singletrack.models.ch2_motorcycle import steady_turn
 from singletrack.mpc.eic import EICGains, EICTracking, eic_symbolic
-from singletrack.mpc.simulate import simulate
+from singletrack.mpc.simulation import simulate
 from singletrack.ocp.paths import circle_trajectory
 
 PARAMS = load_params("motorcycle")

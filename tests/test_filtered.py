@@ -162,7 +162,7 @@ def test_filtered_nmpc_survives_three_times_the_noise():
     def make(kind, scenario, plant, reference, options):
         ctrl = orig(kind, scenario, plant, reference, options)
         if kind == "nmpc" and isinstance(ctrl, NMPCTracking):
-            from singletrack.mpc.simulate import MeasurementNoise
+            from singletrack.mpc.simulation import MeasurementNoise
             ctrl = FilteredController(ctrl, ModelStateFilter(
                 ctrl.model, dict(MeasurementNoise.dissertation(ctrl.model).std), p=ctrl.p))
         return ctrl

@@ -20,7 +20,7 @@ from singletrack.errors import ConfigError
 from singletrack.models import IntegratorOptions, motorcycle
 from singletrack.models.ch2_motorcycle import steady_turn
 from singletrack.mpc.nmpc import MultipleShootingProblem, NMPCOptions, NMPCTracking
-from singletrack.mpc.simulate import MeasurementNoise, roll_limit, simulate
+from singletrack.mpc.simulation import MeasurementNoise, roll_limit, simulate
 from singletrack.ocp.paths import circle_trajectory
 
 PLANT = motorcycle(tire="piecewise")

@@ -22,7 +22,7 @@ from singletrack.analysis.plots import plot_timeseries, plot_xy
 from singletrack.errors import ConfigError, ModelError
 from singletrack.models.core import IntegratorOptions, Model
 from singletrack.mpc.controller import ConstantControl, Controller, FeedForward, Measurement
-from singletrack.mpc.simulate import (
+from singletrack.mpc.simulation import (
     Disturbance,
     MeasurementNoise,
     SimulationWarning,

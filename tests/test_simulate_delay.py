@@ -18,7 +18,7 @@ import pytest
 from singletrack.errors import ConfigError
 from singletrack.models.core import Model
 from singletrack.mpc.controller import ConstantControl
-from singletrack.mpc.simulate import Disturbance, MeasurementNoise, simulate
+from singletrack.mpc.simulation import Disturbance, MeasurementNoise, simulate
 
 # Round-off of t = k*dt accumulated by the plant step over <= 1000 steps (each ~1e-16 relative).
 ROUNDOFF = 1e-12

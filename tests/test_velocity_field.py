@@ -8,7 +8,7 @@ import pytest
 from singletrack.errors import ConfigError
 from singletrack.models import IntegratorOptions, motorcycle
 from singletrack.models.ch2_motorcycle import motorcycle_state
-from singletrack.mpc.simulate import simulate
+from singletrack.mpc.simulation import simulate
 from singletrack.mpc.velocity_field import VelocityFieldOptions, VelocityFieldPathFollowing
 from singletrack.ocp.paths import eight_2_66 as Eight  # (2.66), tau-parameterized
 
