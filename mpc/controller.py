@@ -27,6 +27,7 @@ from typing import Literal, Protocol, runtime_checkable
 
 import numpy as np
 
+from singletrack._validate import one_of
 from singletrack.errors import ConfigError, ModelError
 
 __all__ = ["Controller", "Measurement", "FeedForward", "ConstantControl"]
@@ -207,8 +208,7 @@ class FeedForward:
         source: Callable[[float], np.ndarray] | tuple[Sequence[float], Sequence],
         interpolation: Literal["zoh", "linear"] = "zoh",
     ) -> None:
-        if interpolation not in ("zoh", "linear"):
-            raise ConfigError(f"FeedForward.interpolation = {interpolation!r}; accepted: 'zoh', 'linear'")
+        one_of("FeedForward.interpolation", interpolation, ("zoh", "linear"))
         self.interpolation = interpolation
         self._fun: Callable[[float], np.ndarray] | None = None
         self.t_grid: np.ndarray | None = None

@@ -39,17 +39,19 @@ model (`singletrack.models.ch2_motorcycle`) rather than on the printed
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 
+from singletrack._validate import positive
 from singletrack.errors import ConfigError
-from singletrack.models.ch2_motorcycle import motorcycle_info
-from singletrack.models.core import Model
+from singletrack.models.ch2_motorcycle import motorcycle_actuator_limits, motorcycle_info
+from singletrack.models.core import Model, rk4
+from singletrack.models.limits import ActuatorLimits
 from singletrack.ocp.paths import require_continuity
 
-__all__ = ["EICGains", "EICLimits", "EICTracking", "require_c4", "eic_symbolic"]
+__all__ = ["EICGains", "EICLimits", "EIC_INPUTS", "EICTracking", "require_c4", "eic_symbolic"]
 
 
 @dataclass(frozen=True)
@@ -90,9 +92,7 @@ class EICGains:
 
     def __post_init__(self) -> None:
         for name in ("external_pole", "internal_frequency", "internal_damping", "inverter_gain", "sigma_blend"):
-            v = getattr(self, name)
-            if not (v > 0 and math.isfinite(v)):
-                raise ConfigError(f"EICGains.{name} = {v!r}; accepted: finite > 0")
+            positive(f"EICGains.{name}", getattr(self, name))
 
     @property
     def b(self) -> tuple[float, float, float]:
@@ -107,34 +107,42 @@ class EICGains:
         return (w**2, 2 * z * w)
 
 
+#: The controls EIC commands, in the order of its control vector ``(omega_sigma, lambda_fs, lambda_rs)``.
+EIC_INPUTS = ("omega_sigma", "lambda_fs", "lambda_rs")
+
+
 @dataclass(frozen=True)
 class EICLimits:
-    """Physical input limits; the controller clips to them and records each clip.
+    """Physical limits; the controller clips to them and records each clip.
 
     Attributes
     ----------
-    omega_sigma_max : float
-        |d sigma/dt|, 1/s.
+    actuator : ActuatorLimits
+        Input limits by control name: ``omega_sigma`` = d sigma/dt (1/s), the slip
+        ratios ``lambda_fs`` (front brakes only) and ``lambda_rs`` (1). Default
+        `motorcycle_actuator_limits` (``|omega_sigma| <= 1``, slips at the peaks
+        lambda_sm of Table 2.1, beyond which the tire law falls and the slip is
+        unstable): the same object the plant is clipped with in `simulate`, so
+        EIC clips as the plant does. A mapping name -> (lo, hi) is converted.
     sigma_max : float
         |sigma| (kinematic steering tan(phi_g)), 1.
-    lambda_front_max, lambda_rear_max : float
-        Slip-ratio limits; by default the peaks lambda_sm of Table 2.1 (beyond
-        them the tire law falls: the slip is unstable).
     v_min : float
         Speed below which divisions by v_rx use v_min, m/s.
     """
 
-    omega_sigma_max: float = 1.0
+    actuator: ActuatorLimits = field(default_factory=motorcycle_actuator_limits)
     sigma_max: float = 0.5
-    lambda_front_max: float = 0.1
-    lambda_rear_max: float = 0.1
     v_min: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("omega_sigma_max", "sigma_max", "lambda_front_max", "lambda_rear_max", "v_min"):
-            v = getattr(self, name)
-            if not (v > 0 and math.isfinite(v)):
-                raise ConfigError(f"EICLimits.{name} = {v!r}; accepted: finite > 0")
+        act = self.actuator if isinstance(self.actuator, ActuatorLimits) else ActuatorLimits(self.actuator)
+        bounds = act.as_dict()
+        if any(n not in bounds or not all(map(math.isfinite, bounds[n])) for n in EIC_INPUTS):
+            raise ConfigError(f"EICLimits.actuator = {bounds!r}; accepted: finite limits of {list(EIC_INPUTS)} "
+                              "(motorcycle_actuator_limits)")
+        object.__setattr__(self, "actuator", act)
+        positive("EICLimits.sigma_max", self.sigma_max)
+        positive("EICLimits.v_min", self.v_min, unit="m/s")
 
 
 def require_c4(reference, who: str) -> None:
@@ -321,7 +329,6 @@ class EICTracking:
         Returns the slips and a dict of diagnostics (clips, the lateral-row weight).
         """
         lim = self.limits
-        sigma = float(x[self._ix["sigma"]])
         u = np.array([omega_sigma, self._slips[0], self._slips[1]])
         # Roll row: no tire force enters it, so phi_ddot follows from the target accelerations.
         res, _, _, M, b, JF = (np.array(v) for v in self._implicit(x, u, np.r_[0.0, a_target], self.p))
@@ -350,10 +357,10 @@ class EICTracking:
                 info["clip_front_traction"] = True
             F_rear = (rhs[0] - g00 * F_front) / g01
             lam = self._invert_slips(x, u, acc, np.array([F_front, F_rear]), lam)
-        lam_f = float(np.clip(lam[0], 0.0, lim.lambda_front_max))
-        lam_r = float(np.clip(lam[1], -lim.lambda_rear_max, lim.lambda_rear_max))
-        info["clip_lambda_fs"] = bool(lam_f != lam[0])
-        info["clip_lambda_rs"] = bool(lam_r != lam[1])
+        u_lim, clipped = lim.actuator.clip(EIC_INPUTS, [omega_sigma, lam[0], lam[1]])
+        lam_f, lam_r = float(u_lim[1]), float(u_lim[2])
+        info["clip_lambda_fs"] = bool(clipped[1])
+        info["clip_lambda_rs"] = bool(clipped[2])
         info["lateral_row_weight"] = float(g10**2 / (g10**2 + eps)) if abs(g10) > 0 else 0.0
         info["phi_ddot_target"] = float(ddphi)
         self._slips = np.array([lam_f, lam_r])
@@ -361,7 +368,7 @@ class EICTracking:
 
     def _front_capacity(self, x, u, acc) -> float:
         """Braking force of the front tire at its peak slip, N (>= 0)."""
-        u_peak = np.array([u[0], self.limits.lambda_front_max, u[2]])
+        u_peak = np.array([u[0], self.limits.actuator["lambda_fs"][1], u[2]])
         F = np.array(self._implicit(x, u_peak, acc, self.p)[1]).ravel()
         return max(-F[0], 0.0)
 
@@ -371,7 +378,7 @@ class EICTracking:
         The two forces depend each on its own slip only, so the Jacobian is diagonal; a flat law
         (beyond the peak) gets a small negative slope so that Newton moves back toward the peak.
         """
-        lim = np.array([1.5 * self.limits.lambda_front_max, 1.5 * self.limits.lambda_rear_max])
+        lim = 1.5 * np.array([self.limits.actuator.scale(n) for n in EIC_INPUTS[1:]])
         lam = np.clip(lam0, -lim, lim)
         for _ in range(6):
             F, J = self._long_forces(x, np.array([u[0], lam[0], lam[1]]), acc, self.p)
@@ -412,8 +419,9 @@ class EICTracking:
             u_psi -= (pdd - v_target) / dpdd
         sigma = x[ix["sigma"]]
         omega = (self._l * u_psi - sigma * a_next[0]) / w[4]
-        clip_omega = abs(omega) > lim.omega_sigma_max
-        omega = float(np.clip(omega, -lim.omega_sigma_max, lim.omega_sigma_max))
+        # The slips of the last period are within their limits; only omega_sigma's clip is read here.
+        u_lim, clipped = lim.actuator.clip(EIC_INPUTS, [omega, self._slips[0], self._slips[1]])
+        omega, clip_omega = float(u_lim[0]), bool(clipped[0])
         clip_sigma = (sigma >= lim.sigma_max and omega > 0) or (sigma <= -lim.sigma_max and omega < 0)
         if clip_sigma:
             omega = 0.0
@@ -423,16 +431,10 @@ class EICTracking:
         self.a_cmd = a + (dt if dt > 0 else 0.0) * u_r
         # Dynamic inverter (2.60), integrated over the period with the external state frozen (RK4, 4 substeps).
         if dt > 0:
-            h = dt / 4
-            for _ in range(4):
-                def rate(ph):
-                    Fv, _, L1v, _ = (float(v) for v in self.sym.equilibrium(ph, w, ref))
-                    return -g.inverter_gain * Fv + L1v
-                k1 = rate(self.phi_e_hat)
-                k2 = rate(self.phi_e_hat + h / 2 * k1)
-                k3 = rate(self.phi_e_hat + h / 2 * k2)
-                k4 = rate(self.phi_e_hat + h * k3)
-                self.phi_e_hat += h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            def rate(ph):
+                Fv, _, L1v, _ = (float(v) for v in self.sym.equilibrium(ph, w, ref))
+                return -g.inverter_gain * Fv + L1v
+            self.phi_e_hat = rk4(rate, self.phi_e_hat, dt, substeps=4)
         d = ref.reshape(2, 5)
         info = {
             "phi_e_hat": self.phi_e_hat,

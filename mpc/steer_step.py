@@ -10,8 +10,9 @@ the dissertation's controllers (those are EIC and velocity-field, in later
 modules).
 
 Reference: ``sigma_ref(t)`` ramps from 0 to ``sigma_step`` over ``ramp_time``
-starting at ``t_step`` (smoothstep ``3s^2 - 2s^3``, so the steering rate is continuous); at every ``sigma_ref`` the feed-forward is the steady
-turn (`singletrack.models.ch2_motorcycle.steady_turn`) at speed ``v_rx``.
+starting at ``t_step`` (smoothstep ``3s^2 - 2s^3``, so the steering rate is
+continuous); at every ``sigma_ref`` the feed-forward is the steady turn
+(`singletrack.models.ch2_motorcycle.steady_turn`) at speed ``v_rx``.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ import casadi as ca
 import numpy as np
 from scipy.linalg import solve_continuous_are
 
-from singletrack.errors import ConfigError
+from singletrack._validate import in_range, integer, nonnegative, positive
 from singletrack.models.ch2_motorcycle import steady_turn
 from singletrack.models.core import Model
 
@@ -65,19 +66,15 @@ class SteerStepOptions:
     schedule_points: int = 11
 
     def __post_init__(self) -> None:
-        checks = (
-            ("v_rx", self.v_rx > 0.5, "> 0.5 m/s"),
-            ("sigma_step", abs(self.sigma_step) < 0.6, "|sigma_step| < 0.6 (turn radius > l/0.6)"),
-            ("t_step", self.t_step >= 0, ">= 0 s"),
-            ("ramp_time", self.ramp_time > 0, "> 0 s"),
-            ("omega_sigma_max", self.omega_sigma_max > 0, "> 0 1/s"),
-            ("lambda_max", 0 < self.lambda_max < 1, "in (0, 1)"),
-            ("schedule_points", self.schedule_points >= 2, ">= 2"),
-        )
-        for name, ok, accepted in checks:
-            value = getattr(self, name)
-            if not (ok and math.isfinite(value)):
-                raise ConfigError(f"SteerStepOptions.{name} = {value!r}; accepted: {accepted}")
+        open_interval = (False, False)
+        in_range("SteerStepOptions.v_rx", self.v_rx, 0.5, math.inf, unit="m/s", closed=open_interval)
+        # |sigma_step| < 0.6: a turn radius above l/0.6.
+        in_range("SteerStepOptions.sigma_step", self.sigma_step, -0.6, 0.6, closed=open_interval)
+        nonnegative("SteerStepOptions.t_step", self.t_step, unit="s")
+        positive("SteerStepOptions.ramp_time", self.ramp_time, unit="s")
+        positive("SteerStepOptions.omega_sigma_max", self.omega_sigma_max, unit="1/s")
+        in_range("SteerStepOptions.lambda_max", self.lambda_max, 0.0, 1.0, closed=open_interval)
+        integer("SteerStepOptions.schedule_points", self.schedule_points, minimum=2)
 
 
 class SteerStepController:

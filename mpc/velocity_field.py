@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from singletrack.errors import ConfigError
+from singletrack._validate import finite, nonnegative, positive
 from singletrack.models.core import Model
 from singletrack.mpc.eic import EICGains, EICLimits, EICTracking, require_c4
 
@@ -66,15 +66,11 @@ class VelocityFieldOptions:
     error_length: float = 1.0
 
     def __post_init__(self) -> None:
-        for name, lo_ok in (("beta_1", self.beta_1 > 0), ("beta_2", self.beta_2 >= 0), ("h", self.h >= 0)):
-            value = getattr(self, name)
-            if not (lo_ok and math.isfinite(value)):
-                raise ConfigError(f"VelocityFieldOptions.{name} = {value!r}; accepted: finite, "
-                                  f"{'> 0' if name == 'beta_1' else '>= 0'}")
-        if not (self.error_length > 0 and math.isfinite(self.error_length)):
-            raise ConfigError(f"VelocityFieldOptions.error_length = {self.error_length!r} m; accepted: finite > 0")
-        if not math.isfinite(self.tau0):
-            raise ConfigError(f"VelocityFieldOptions.tau0 = {self.tau0!r}; accepted: finite")
+        positive("VelocityFieldOptions.beta_1", self.beta_1)
+        nonnegative("VelocityFieldOptions.beta_2", self.beta_2)
+        nonnegative("VelocityFieldOptions.h", self.h, unit="m/s")
+        positive("VelocityFieldOptions.error_length", self.error_length, unit="m")
+        finite("VelocityFieldOptions.tau0", self.tau0)
 
 
 class _SpecialTrajectory:
