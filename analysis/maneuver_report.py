@@ -99,7 +99,7 @@ class FeedbackLap:
     Attributes
     ----------
     dataset : xarray.Dataset
-        `singletrack.mpc.simulate.simulate` output (plant states on ``time``,
+        `singletrack.mpc.simulation.simulate` output (plant states on ``time``,
         ``info_tau`` etc. on ``control_time``).
     lap_time_s : float or None
         Time for the controller's path parameter to advance one period
@@ -197,7 +197,7 @@ def nmpc_lap(name: str = "agile-eight-laptime", *, noise: bool = True, seed: int
     from singletrack.analysis.scenarios import SCENARIOS, scenario_initial_state, scenario_reference
     from singletrack.models import IntegratorOptions, motorcycle
     from singletrack.mpc.nmpc_path import NMPCPathFollowing
-    from singletrack.mpc.simulate import MeasurementNoise, roll_limit, simulate
+    from singletrack.mpc.simulation import MeasurementNoise, roll_limit, simulate
 
     if name not in _SCENARIO:
         raise ConfigError(f"nmpc_lap: maneuver {name!r} has no closed curve; accepted: {', '.join(_SCENARIO)}")

@@ -71,7 +71,7 @@ def scenario_metrics(ds: xr.Dataset, period: float | None = None) -> dict:
     Parameters
     ----------
     ds : xarray.Dataset
-        A `singletrack.mpc.simulate.simulate` result of a motorcycle run whose
+        A `singletrack.mpc.simulation.simulate` result of a motorcycle run whose
         controller reports ``X_ref`` and ``Y_ref`` in its info.
     period : float, optional
         Period of the reference: in ``tau`` for path following, in s for tracking.

@@ -74,7 +74,7 @@ def plot_timeseries(
     Parameters
     ----------
     ds : xarray.Dataset
-        A `singletrack.mpc.simulate.simulate` result (or any dataset whose
+        A `singletrack.mpc.simulation.simulate` result (or any dataset whose
         variables are 1-D over ``time`` or ``control_time`` with a ``units``
         attribute).
     variables : sequence of str

@@ -54,7 +54,7 @@ def run(args) -> int:
     from singletrack.errors import ConfigError
     from singletrack.models import IntegratorOptions, motorcycle
     from singletrack.mpc import MeasurementNoise, SteerStepController, SteerStepOptions, simulate
-    from singletrack.mpc.simulate import roll_limit
+    from singletrack.mpc.simulation import roll_limit
 
     out = args.out
     ratio = args.control_period / args.dt

@@ -6,7 +6,7 @@ open-loop `FeedForward`) implements `Controller`:
 * ``reset(t0, x0)`` starts it at time ``t0`` (s) from the true initial state
   ``x0`` (shape (n_x,)); a controller may ignore ``x0`` (an estimator would
   take it as its prior).
-* ``step(t, y) -> (u, info)`` is called by `singletrack.mpc.simulate.simulate`
+* ``step(t, y) -> (u, info)`` is called by `singletrack.mpc.simulation.simulate`
   once per control period with a `Measurement` ``y`` and returns the control
   ``u`` (shape (n_u,), units of ``model.u``) and an ``info`` dict. Optimizers
   report ``solve_time`` (s), ``status`` and ``iterations``; baselines may add
@@ -27,6 +27,7 @@ from typing import Literal, Protocol, runtime_checkable
 
 import numpy as np
 
+from singletrack._validate import one_of
 from singletrack.errors import ConfigError, ModelError
 
 __all__ = ["Controller", "Measurement", "FeedForward", "ConstantControl"]
@@ -207,8 +208,7 @@ class FeedForward:
         source: Callable[[float], np.ndarray] | tuple[Sequence[float], Sequence],
         interpolation: Literal["zoh", "linear"] = "zoh",
     ) -> None:
-        if interpolation not in ("zoh", "linear"):
-            raise ConfigError(f"FeedForward.interpolation = {interpolation!r}; accepted: 'zoh', 'linear'")
+        one_of("FeedForward.interpolation", interpolation, ("zoh", "linear"))
         self.interpolation = interpolation
         self._fun: Callable[[float], np.ndarray] | None = None
         self.t_grid: np.ndarray | None = None

@@ -53,7 +53,7 @@ from singletrack.mpc import (
     VelocityFieldPathFollowing,
     simulate,
 )
-from singletrack.mpc.simulate import roll_limit
+from singletrack.mpc.simulation import roll_limit
 
 __all__ = ["RunResult", "LOG_LINES_PER_RUN", "native_output_to", "stop_rule", "run_case"]
 
