@@ -32,7 +32,7 @@ class ActuatorLimits:
     Attributes
     ----------
     bounds : tuple of (str, float, float)
-        The limits, sorted by name (immutable and hashable).
+        The limits in the order given (immutable and hashable).
 
     Examples
     --------
@@ -62,7 +62,7 @@ class ActuatorLimits:
             if math.isnan(lo) or math.isnan(hi) or lo > hi:
                 raise ConfigError(f"actuator_limits[{name!r}] = {pair!r}; accepted: lo <= hi, not NaN")
             rows.append((name, lo, hi))
-        object.__setattr__(self, "bounds", tuple(sorted(rows)))
+        object.__setattr__(self, "bounds", tuple(rows))
 
     # ------------------------------------------------------------------ views
     @property

@@ -78,7 +78,6 @@ from singletrack.analysis.compare.cases import (
     ACTUATOR_LIMITS,
     COMPARE_SCENARIOS,
     CONTROLLERS,
-    LIMITED_CONTROLS,
     NMPC_INPUT_RATE_WEIGHTS,
     NMPC_SLIP_RATIO_LIMIT,
     NOMINAL,
@@ -108,7 +107,7 @@ from singletrack.analysis.compare.runner import LOG_LINES_PER_RUN, RunResult, na
 from singletrack.analysis.compare.study import Progress, ScenarioComparison, compare_scenario, run_compare
 
 __all__ = [
-    "CONTROLLERS", "COMPARE_SCENARIOS", "ACTUATOR_LIMITS", "LIMITED_CONTROLS", "TIRE_STIFFNESS_PARAMETERS",
+    "CONTROLLERS", "COMPARE_SCENARIOS", "ACTUATOR_LIMITS", "TIRE_STIFFNESS_PARAMETERS",
     "TIRE_ALIAS", "RobustnessCase", "NOMINAL", "ROBUSTNESS_CASES", "QUICK_ROBUSTNESS_CASES",
     "NMPC_INPUT_RATE_WEIGHTS", "NMPC_SLIP_RATIO_LIMIT", "CompareOptions", "nmpc_is_path_following",
     "prediction_tire", "nominal_t_final", "robustness_t_final", "QUICK_T_FINAL", "QUICK_NMPC_HORIZON",

@@ -25,7 +25,6 @@ __all__ = [
     "CONTROLLERS",
     "COMPARE_SCENARIOS",
     "ACTUATOR_LIMITS",
-    "LIMITED_CONTROLS",
     "TIRE_STIFFNESS_PARAMETERS",
     "TIRE_ALIAS",
     "RobustnessCase",
@@ -52,9 +51,6 @@ COMPARE_SCENARIOS = ("eight-tracking", "eight-path", "agile-eight")
 #: defaults (steering rate 1/s; slip ratios 0.1 at the peaks of Table 2.1; front tire brakes only, Remark 2.3).
 #: ``ACTUATOR_LIMITS.scale(name)`` is the normalization of that input in the input-rate metric.
 ACTUATOR_LIMITS = motorcycle_actuator_limits()
-
-#: The limited controls in the motorcycle's control order (the order of sums and of ``comparison.json``).
-LIMITED_CONTROLS = ("omega_sigma", "lambda_fs", "lambda_rs")
 
 #: Every tire-stiffness parameter a motorcycle model may carry (Table 2.1; coupled law (2.61)-(2.62)).
 #: Scaling all of them by one factor scales the piecewise law's k_lambda, k_gamma, k_phi and the

@@ -9,7 +9,7 @@ from collections.abc import Mapping
 import numpy as np
 import xarray as xr
 
-from singletrack.analysis.compare.cases import ACTUATOR_LIMITS, LIMITED_CONTROLS
+from singletrack.analysis.compare.cases import ACTUATOR_LIMITS
 from singletrack.mpc import Termination
 
 __all__ = ["WALL_BUDGET_REASON", "input_rate_rms", "solver_stats", "normal_load_stats", "run_success"]
@@ -30,7 +30,7 @@ def input_rate_rms(ds: xr.Dataset) -> float:
         return 0.0
     T = np.diff(tc)
     acc = np.zeros(tc.size - 1)
-    for name in LIMITED_CONTROLS:
+    for name in ACTUATOR_LIMITS.names:
         u = ds[name].sel(time=tc).values
         acc += (np.diff(u) / (T * ACTUATOR_LIMITS.scale(name))) ** 2
     return float(np.sqrt(np.mean(acc)))

@@ -225,7 +225,7 @@ def run_case(scenario: str, controller: str, case: RobustnessCase = NOMINAL, *, 
             build = time.perf_counter() - t0
             t1 = time.perf_counter()
             ds = simulate(plant, ctrl, x0, T, o.dt, control_period=o.control_period, noise=noise, seed=seed, p=p,
-                          actuator_limits=ACTUATOR_LIMITS.as_dict(),
+                          actuator_limits=ACTUATOR_LIMITS,
                           integrator=IntegratorOptions("rk4", substeps=o.substeps),
                           stop_when=stop_rule(plant, o), measurement_delay=case.measurement_delay)
             ds.attrs["wall_time"] = time.perf_counter() - t1

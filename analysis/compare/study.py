@@ -16,7 +16,6 @@ from singletrack.analysis.compare.cases import (
     ACTUATOR_LIMITS,
     COMPARE_SCENARIOS,
     CONTROLLERS,
-    LIMITED_CONTROLS,
     NOMINAL,
     QUICK_ROBUSTNESS_CASES,
     QUICK_SCENARIO,
@@ -96,7 +95,7 @@ class ScenarioComparison:
             "nmpc_controller": ("NMPCPathFollowing" if nmpc_is_path_following(self.scenario, o)
                                 else "NMPCTracking"),
             "dt_s": o.dt, "control_period_s": o.control_period, "rk4_substeps": o.substeps,
-            "actuator_limits": {k: list(ACTUATOR_LIMITS[k]) for k in LIMITED_CONTROLS},
+            "actuator_limits": {k: list(v) for k, v in ACTUATOR_LIMITS.as_dict().items()},
             "noise": "§2.6.3 (MeasurementNoise.dissertation)", "vf_variant": o.vf_variant,
             "nmpc_options": {"mode": o.nmpc.mode, "horizon": o.nmpc.horizon, "dt": o.nmpc.dt,
                              "solver": o.nmpc.solver, "qpsol": o.nmpc.qpsol, "hessian": o.nmpc.resolved_hessian},
