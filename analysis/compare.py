@@ -89,8 +89,7 @@ from singletrack.models import IntegratorOptions, motorcycle
 from singletrack.models.core import Model
 from singletrack.mpc.eic import EICTracking
 from singletrack.mpc.filtered import FilteredController, ModelStateFilter, StateFilterOptions
-from singletrack.mpc.nmpc import NMPCLimits, NMPCOptions, NMPCTracking, NMPCWeights
-from singletrack.mpc.nmpc_path import NMPCPathFollowing
+from singletrack.mpc.nmpc import NMPCLimits, NMPCOptions, NMPCPathFollowing, NMPCTracking, NMPCWeights
 from singletrack.mpc.simulate import MeasurementNoise, Termination, roll_limit, simulate
 from singletrack.mpc.velocity_field import VelocityFieldOptions, VelocityFieldPathFollowing
 

@@ -191,7 +191,7 @@ def nmpc_lap(name: str = "agile-eight-laptime", *, noise: bool = True, seed: int
     from singletrack.analysis.metrics import scenario_metrics
     from singletrack.analysis.scenarios import SCENARIOS, scenario_initial_state, scenario_reference
     from singletrack.models import IntegratorOptions, motorcycle
-    from singletrack.mpc.nmpc_path import NMPCPathFollowing
+    from singletrack.mpc.nmpc import NMPCPathFollowing
     from singletrack.mpc.simulate import MeasurementNoise, roll_limit, simulate
 
     if name not in _SCENARIO:
@@ -229,7 +229,7 @@ def nmpc_lap(name: str = "agile-eight-laptime", *, noise: bool = True, seed: int
 
 def _projected_tau(ref, X: np.ndarray, Y: np.ndarray, s0: float) -> np.ndarray:
     """Path parameter of the foot point of each (X, Y) on ``ref``, tracked sequentially from ``s0``."""
-    from singletrack.mpc.nmpc_path import project_on_path
+    from singletrack.mpc.nmpc import project_on_path
 
     out, s = np.empty(X.size), float(s0)
     for k, (x, y) in enumerate(zip(X, Y)):

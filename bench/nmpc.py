@@ -96,7 +96,8 @@ def run(name: str, options: NMPCOptions, t_final: float) -> dict:
     st = ds.info_solve_time.values
     e = ds.info_position_error.values
     cpu = _stats(rec["step_cpu"])
-    return {"mode": options.mode, "solver": options.solver if options.mode == "nlp" else f"gauss-newton+{options.qpsol}",
+    solver = options.solver if options.mode == "nlp" else f"gauss-newton+{options.qpsol}"
+    return {"mode": options.mode, "solver": solver,
             "horizon": options.horizon, "dt": options.dt, "substeps": options.substeps, "qp_data": options.qp_data,
             "codegen": bool(getattr(pb, "codegen", False)),
             "t_final_s": float(ds.time[-1]), "termination": str(ds.attrs.get("termination", "")), "build_s": build,

@@ -34,8 +34,7 @@ import numpy as np
 from singletrack.analysis.metrics import scenario_metrics
 from singletrack.analysis.scenarios import SCENARIOS, scenario_initial_state, scenario_reference
 from singletrack.models import IntegratorOptions, motorcycle
-from singletrack.mpc.nmpc import NMPCOptions, NMPCTracking
-from singletrack.mpc.nmpc_path import NMPCPathFollowing, PathFollowingOptions, project_on_path
+from singletrack.mpc.nmpc import NMPCOptions, NMPCPathFollowing, NMPCTracking, PathFollowingOptions, project_on_path
 from singletrack.mpc.simulate import MeasurementNoise, roll_limit, simulate
 from singletrack.mpc.velocity_field import VelocityFieldOptions, VelocityFieldPathFollowing
 

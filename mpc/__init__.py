@@ -33,8 +33,7 @@ from singletrack.mpc.estimation import (
 )
 from singletrack.mpc.eic import EICGains, EICLimits, EICTracking
 from singletrack.mpc.filtered import FilteredController, ModelStateFilter, StateFilterOptions
-from singletrack.mpc.nmpc import NMPCOptions, NMPCTracking
-from singletrack.mpc.nmpc_path import NMPCPathFollowing, PathFollowingOptions
+from singletrack.mpc.nmpc import NMPCOptions, NMPCPathFollowing, NMPCTracking, PathFollowingOptions
 from singletrack.mpc.simulate import Disturbance, MeasurementNoise, SimulationWarning, Termination, simulate
 from singletrack.mpc.steer_step import SteerStepController, SteerStepOptions
 from singletrack.mpc.velocity_field import VelocityFieldOptions, VelocityFieldPathFollowing

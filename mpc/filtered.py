@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from singletrack._validate import integer, named_pairs, nonnegative, positive
 from singletrack.errors import ConfigError, ModelError
 from singletrack.models.core import Model
 
@@ -56,10 +57,11 @@ class StateFilterOptions:
         Sampling period of the filter (the control period), s.
     substeps : int
         RK4 steps per period.  The lateral tire mode has the eigenvalue ~ -730/v_rx 1/s
-        (`singletrack.mpc.nmpc.NMPCOptions.substeps`); RK4 is stable for ``|lambda| h < 2.78``, so
+        (`singletrack.mpc.nmpc.options.NMPCOptions.substeps`); RK4 is stable for ``|lambda| h < 2.78``, so
         4 steps of 5 ms are stable above ~1.3 m/s.
     process_std : tuple of (str, float) or None
-        Std of the rate error of these states, state unit per s; the per-step process covariance is
+        Std of the rate error of these states, state unit per s (a mapping is accepted; stored as
+        pairs sorted by name); the per-step process covariance is
         ``Q = diag((q_i * period)^2)`` (a rate error held over one period).  None:
         `DEFAULT_PROCESS_STD` for those of its states the model has (motorcycle names); an explicit
         tuple must name states of the model.
@@ -77,29 +79,19 @@ class StateFilterOptions:
     exact_std: float = 1e-6
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.period) and self.period > 0):
-            raise ConfigError(f"StateFilterOptions.period = {self.period!r} s; accepted: finite > 0")
-        if int(self.substeps) != self.substeps or self.substeps < 1:
-            raise ConfigError(f"StateFilterOptions.substeps = {self.substeps!r}; accepted: integer >= 1")
-        raw = self.process_std
-        if raw is None:
-            return self._check_scalars()
-        items = raw.items() if isinstance(raw, Mapping) else raw
-        try:
-            pairs = tuple((str(k), float(v)) for k, v in items)
-        except (TypeError, ValueError) as exc:
-            raise ConfigError(f"StateFilterOptions.process_std = {raw!r}; accepted: pairs (name, std)") from exc
-        for k, v in pairs:
-            if not (math.isfinite(v) and v > 0):
-                raise ConfigError(f"StateFilterOptions.process_std[{k!r}] = {v!r}; accepted: finite > 0")
-        object.__setattr__(self, "process_std", pairs)
-        self._check_scalars()
-
-    def _check_scalars(self) -> None:
+        positive("StateFilterOptions.period", self.period, unit="s")
+        integer("StateFilterOptions.substeps", self.substeps, minimum=1)
         for name in ("default_process_std", "exact_std"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ConfigError(f"StateFilterOptions.{name} = {v!r}; accepted: finite > 0")
+            positive(f"StateFilterOptions.{name}", getattr(self, name))
+        if self.process_std is not None:
+            try:
+                raw = dict(self.process_std)  # a mapping or (name, std) pairs
+            except (TypeError, ValueError):
+                raise ConfigError(f"StateFilterOptions.process_std = {self.process_std!r}; "
+                                  "accepted: pairs (name, std)") from None
+            object.__setattr__(self, "process_std", named_pairs(
+                "StateFilterOptions.process_std", raw, (), accepted_value="finite > 0",
+                check=lambda v: math.isfinite(v) and v > 0))
 
 
 class ModelStateFilter:
@@ -139,9 +131,8 @@ class ModelStateFilter:
         std = np.full(model.nx, o.exact_std)
         for k, v in dict(measurement_std).items():
             if k in names:
-                if not (math.isfinite(v) and v >= 0):
-                    raise ConfigError(f"ModelStateFilter: measurement_std[{k!r}] = {v!r}; accepted: finite >= 0")
-                std[names.index(k)] = max(float(v), o.exact_std)
+                v = nonnegative(f"ModelStateFilter.measurement_std[{k!r}]", v)
+                std[names.index(k)] = max(v, o.exact_std)
         self.R = np.diag(std ** 2)
         q = np.full(model.nx, o.default_process_std)
         for k, v in process:

@@ -6,10 +6,9 @@ time and score them.
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import shutil
 import warnings
+from dataclasses import replace
 
 import casadi as ca
 import numpy as np
@@ -20,7 +19,7 @@ from singletrack.errors import ConfigError
 from singletrack.models import IntegratorOptions, motorcycle
 from singletrack.models.ch2_motorcycle import steady_turn
 from singletrack.mpc.nmpc import MultipleShootingProblem, NMPCOptions, NMPCTracking
-from singletrack.mpc.simulate import MeasurementNoise, roll_limit, simulate
+from singletrack.mpc.simulate import roll_limit, simulate
 from singletrack.ocp.paths import circle_trajectory
 
 PLANT = motorcycle(tire="piecewise")

@@ -17,8 +17,13 @@ import pytest
 from singletrack.analysis.scenarios import SCENARIOS, scenario_initial_state, scenario_reference
 from singletrack.errors import ConfigError
 from singletrack.models import IntegratorOptions, motorcycle
-from singletrack.mpc.nmpc import NMPCOptions
-from singletrack.mpc.nmpc_path import NMPCPathFollowing, PathFollowingOptions, contouring_lag_errors, project_on_path
+from singletrack.mpc.nmpc import (
+    NMPCOptions,
+    NMPCPathFollowing,
+    PathFollowingOptions,
+    contouring_lag_errors,
+    project_on_path,
+)
 from singletrack.mpc.simulate import MeasurementNoise, roll_limit, simulate
 from singletrack.mpc.velocity_field import VelocityFieldOptions, VelocityFieldPathFollowing
 

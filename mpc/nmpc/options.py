@@ -1,0 +1,326 @@
+"""Options of the NMPC controllers: weights, limits, horizon and solver, path following.
+
+`NMPCOptions` (with its `NMPCWeights` and `NMPCLimits`) configures every
+`RecedingHorizonController` (`singletrack.mpc.nmpc.receding`); `PathFollowingOptions` adds the
+path-following part of `NMPCPathFollowing`.  All are frozen dataclasses validated on construction
+(`singletrack._validate`: a `ConfigError` names the field, its value and what is accepted).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import casadi as ca
+import numpy as np
+
+from singletrack._validate import finite, integer, nonnegative, one_of, positive
+from singletrack.errors import ConfigError
+from singletrack.models.ch2_motorcycle import CONTROL_NAMES, motorcycle_actuator_limits
+from singletrack.models.limits import ActuatorLimits
+
+__all__ = ["NMPCWeights", "NMPCLimits", "NMPCOptions", "PathFollowingOptions"]
+
+#: `NMPCLimits` keyword -> (control name, bounds as a function of the keyword's value).  The
+#: bounds are those of `motorcycle_actuator_limits`: front brakes only, rear both ways (Remark 2.3).
+_ACTUATOR_KEYWORDS = {"omega_sigma_max": "omega_sigma", "lambda_front_max": "lambda_fs",
+                      "lambda_rear_max": "lambda_rs"}
+
+
+@dataclass(frozen=True)
+class NMPCWeights:
+    """Cost weights (SI units of the penalized quantities; stage terms are integrated over dt).
+
+    ``inputs`` and ``input_rates`` are per control, in the order of the model's ``control_names``
+    (the motorcycle's ``omega_sigma, lambda_fs, lambda_rs``).
+    """
+
+    position: float = 10.0
+    terminal_position: float = 50.0
+    speed: float = 1.0
+    heading: float = 10.0
+    terminal_heading: float = 10.0
+    roll: float = 10.0
+    roll_rate: float = 1.0
+    terminal_roll: float = 50.0
+    terminal_roll_rate: float = 5.0
+    inputs: tuple[float, float, float] = (1.0, 10.0, 10.0)
+    input_rates: tuple[float, float, float] = (10.0, 100.0, 100.0)
+
+
+@dataclass(frozen=True, init=False)
+class NMPCLimits:
+    """Physical limits of the plan; the input limits are the EIC baseline's, so the comparison is fair.
+
+    Parameters
+    ----------
+    actuators : ActuatorLimits, optional
+        Input limits by control name; default `motorcycle_actuator_limits()` (steering rate 1/s,
+        slip ratios 0.1).
+    sigma_max : float
+        Steering limit (sigma = tan of the kinematic steer angle), 1; a state bound.
+    roll_max : float
+        Roll limit of the plan, rad.
+    lateral_slip_max : float
+        Limit of the camber-equivalent lateral slips ``lambda_feq``, ``lambda_req`` (outputs of
+        (2.29)-(2.30)), 1; default 0.09, inside the linear range ``tan(lambda_gm) = 0.105`` of
+        Table 2.1.  ``inf`` disables the constraint.
+    omega_sigma_max, lambda_front_max, lambda_rear_max : float, optional
+        Shorthands that set the motorcycle's ``omega_sigma``, ``lambda_fs``, ``lambda_rs`` entries of
+        ``actuators`` as `motorcycle_actuator_limits` does (1/s, 1, 1; front brakes only, rear both
+        ways, Remark 2.3); ``dataclasses.replace(limits, lambda_front_max=...)`` works too.
+
+    Attributes
+    ----------
+    actuators, sigma_max, roll_max, lateral_slip_max
+        As given.
+    omega_sigma_max, lambda_front_max, lambda_rear_max : float
+        Upper limits of ``omega_sigma``, ``lambda_fs``, ``lambda_rs`` read from ``actuators``.
+    """
+
+    actuators: ActuatorLimits
+    sigma_max: float
+    roll_max: float
+    lateral_slip_max: float
+
+    def __init__(self, *, actuators: ActuatorLimits | None = None, sigma_max: float = 0.5,
+                 roll_max: float = math.radians(55.0), lateral_slip_max: float = 0.09,
+                 omega_sigma_max: float | None = None, lambda_front_max: float | None = None,
+                 lambda_rear_max: float | None = None) -> None:
+        given = {k: v for k, v in (("omega_sigma_max", omega_sigma_max), ("lambda_front_max", lambda_front_max),
+                                   ("lambda_rear_max", lambda_rear_max)) if v is not None}
+        for name, v in given.items():
+            positive(f"NMPCLimits.{name}", v)
+        if actuators is None:
+            actuators = motorcycle_actuator_limits(**given)
+        elif not isinstance(actuators, ActuatorLimits):
+            raise ConfigError(f"NMPCLimits.actuators of type {type(actuators).__name__}; accepted: ActuatorLimits")
+        elif given:
+            shorthand = motorcycle_actuator_limits(**given)
+            actuators = actuators.replace(**{_ACTUATOR_KEYWORDS[k]: shorthand[_ACTUATOR_KEYWORDS[k]] for k in given})
+        for name, v in (("sigma_max", sigma_max), ("roll_max", roll_max), ("lateral_slip_max", lateral_slip_max)):
+            positive(f"NMPCLimits.{name}", v, allow_inf=True)
+        object.__setattr__(self, "actuators", actuators)
+        object.__setattr__(self, "sigma_max", sigma_max)
+        object.__setattr__(self, "roll_max", roll_max)
+        object.__setattr__(self, "lateral_slip_max", lateral_slip_max)
+
+    @property
+    def omega_sigma_max(self) -> float:
+        """Steering-rate limit, 1/s."""
+        return self.actuators["omega_sigma"][1]
+
+    @property
+    def lambda_front_max(self) -> float:
+        """Front slip-ratio limit (front brakes only), 1."""
+        return self.actuators["lambda_fs"][1]
+
+    @property
+    def lambda_rear_max(self) -> float:
+        """Rear slip-ratio limit, 1."""
+        return self.actuators["lambda_rs"][1]
+
+    @property
+    def u_lower(self) -> np.ndarray:
+        """Lower input limits in the motorcycle's control order (`CONTROL_NAMES`), shape (3,).
+
+        The controllers use ``actuators.lower(model.control_names)``; this is the motorcycle's view.
+        """
+        return self.actuators.lower(CONTROL_NAMES)
+
+    @property
+    def u_upper(self) -> np.ndarray:
+        """Upper input limits in the motorcycle's control order (`CONTROL_NAMES`), shape (3,)."""
+        return self.actuators.upper(CONTROL_NAMES)
+
+
+@dataclass(frozen=True)
+class NMPCOptions:
+    """Horizon, transcription and solver.
+
+    Attributes
+    ----------
+    horizon : int
+        Number of intervals N (40: a 2 s horizon at dt = 0.05 s, eight roll time constants).
+    dt : float
+        Interval length, s (the prediction step; the control period may be shorter).
+    mode : {"nlp", "rti"}
+    solver : {"ipopt", "fatrop"}
+        NLP solver of mode "nlp".
+    qpsol : {"osqp", "qrqp", "qpoases"}
+        QP solver of mode "rti" (a `casadi.conic` plugin).
+    max_iter : int
+        Iteration cap of mode "nlp".
+    substeps : int
+        RK4 steps per interval.  The lateral tire mode is stiff at low speed (eigenvalue about
+        ``-730/v_rx`` 1/s: -146 at 5 m/s, -42 at 12 m/s), and RK4 is stable only for
+        ``|lambda| h < 2.78``; with one step of 0.05 s the prediction diverges below ~13 m/s
+        (``|eig(A_d)| = 75`` at 5 m/s, where the exact value is 1.2).  The default 4 (h = 12.5 ms)
+        is stable above ~3.3 m/s.
+    load_constraints : bool
+        Constrain the normal loads ``F_fz, F_rz >= 0`` (through the model's output function).
+    slip_constraints : bool
+        Constrain the lateral slips (`NMPCLimits.lateral_slip_max`).
+    warm_start_duals : bool
+        Pass the previous multipliers to Ipopt (``warm_start_init_point``); off by default.
+    hessian : {"auto", "exact", "limited-memory", "gauss-newton"}
+        Lagrangian Hessian.  Mode "rti" always uses Gauss-Newton ``2 J_r'J_r`` (PSD; "auto" or
+        "gauss-newton"); mode "nlp" accepts "auto" (= "exact") or "limited-memory".
+    regularization : float
+        Levenberg-Marquardt term ``mu`` added as ``2 mu I`` to the RTI Hessian (damps the step of
+        variables without a cost term), 1/(unit of w)^2.  0 gives the plain Gauss-Newton step.
+    reinit_after : int
+        Failed steps in a row after which the plan is re-initialized from the reference.
+    init_iterations : int
+        Gauss-Newton iterations on the first problem at `reset` (mode "rti"), to start from a
+        converged plan.
+    qp_tolerance : float
+        OSQP's eps_abs = eps_rel (an RTI step needs no more accuracy than its linearization).
+    max_cpu_time : float
+        Ipopt CPU-time limit per solve, s; 0 for none.  A solve that hits it is a failure (fallback).
+    qp_data : {"structured", "monolithic"}
+        How mode "rti" evaluates the QP data: "structured" (default) maps ONE stage function (the
+        interval's RK4 map with its Jacobians by forward sensitivity propagation,
+        `singletrack.mpc.codegen.rk4_sensitivities`) over the N stages and assembles the banded
+        constraint Jacobian from its blocks; "monolithic" differentiates the whole-horizon SX graph
+        at once (the first implementation, kept as the reference: same numbers to rounding).
+    codegen : bool
+        Compile the structured QP data to C with the machine's C compiler (cached,
+        `singletrack.mpc.codegen.compile_function`; gcc -O1 ~5 s at N = 40 the first time); without a
+        compiler the QP data run in CasADi's virtual machine.  Ignored for ``qp_data="monolithic"``.
+    weights : NMPCWeights
+    limits : NMPCLimits
+    """
+
+    horizon: int = 40
+    dt: float = 0.05
+    mode: Literal["nlp", "rti"] = "rti"
+    solver: Literal["ipopt", "fatrop"] = "ipopt"
+    qpsol: Literal["osqp", "qrqp", "qpoases"] = "osqp"
+    max_iter: int = 200
+    substeps: int = 4
+    load_constraints: bool = False
+    slip_constraints: bool = True
+    warm_start_duals: bool = False
+    hessian: Literal["auto", "exact", "limited-memory", "gauss-newton"] = "auto"
+    regularization: float = 1e-3
+    reinit_after: int = 5
+    init_iterations: int = 30
+    max_cpu_time: float = 0.0
+    qp_tolerance: float = 1e-4
+    qp_data: Literal["structured", "monolithic"] = "structured"
+    codegen: bool = True
+    weights: NMPCWeights = field(default_factory=NMPCWeights)
+    limits: NMPCLimits = field(default_factory=NMPCLimits)
+
+    def __post_init__(self) -> None:
+        integer("NMPCOptions.horizon", self.horizon, minimum=2)
+        positive("NMPCOptions.dt", self.dt, unit="s")
+        one_of("NMPCOptions.mode", self.mode, ("nlp", "rti"))
+        one_of("NMPCOptions.solver", self.solver, ("ipopt", "fatrop"))
+        one_of("NMPCOptions.qpsol", self.qpsol, ("osqp", "qrqp", "qpoases"))
+        one_of("NMPCOptions.hessian", self.hessian, ("auto", "exact", "limited-memory", "gauss-newton"))
+        if self.hessian == "gauss-newton" and self.mode != "rti":
+            raise ConfigError("NMPCOptions.hessian = 'gauss-newton' needs mode = 'rti'; "
+                              f"got mode = {self.mode!r}")
+        if self.mode == "rti" and self.hessian in ("exact", "limited-memory"):
+            raise ConfigError(f"NMPCOptions.hessian = {self.hessian!r} with mode 'rti'; "
+                              "accepted: 'auto', 'gauss-newton' (the RTI QP is Gauss-Newton)")
+        integer("NMPCOptions.max_iter", self.max_iter, minimum=1)
+        integer("NMPCOptions.substeps", self.substeps, minimum=1)
+        nonnegative("NMPCOptions.regularization", self.regularization)
+        integer("NMPCOptions.init_iterations", self.init_iterations, minimum=0)
+        positive("NMPCOptions.qp_tolerance", self.qp_tolerance)
+        integer("NMPCOptions.reinit_after", self.reinit_after, minimum=1)
+        one_of("NMPCOptions.qp_data", self.qp_data, ("structured", "monolithic"))
+        if not isinstance(self.codegen, bool):
+            raise ConfigError(f"NMPCOptions.codegen = {self.codegen!r}; accepted: True, False")
+        nonnegative("NMPCOptions.max_cpu_time", self.max_cpu_time, unit="s")
+
+    @property
+    def resolved_hessian(self) -> str:
+        """The Hessian actually used: ``"auto"`` resolved by the mode."""
+        if self.hessian != "auto":
+            return self.hessian
+        return "gauss-newton" if self.mode == "rti" else "exact"
+
+
+@dataclass(frozen=True)
+class PathFollowingOptions:
+    """The path-following part of `NMPCPathFollowing` (the rest is `NMPCOptions`).
+
+    Attributes
+    ----------
+    progress_rate : float
+        Desired progress ``v_s,ref = ds/dt``, (unit of s)/s; 1 is the reference's own timing.
+    progress_rate_max : float
+        Upper bound of ``v_s`` (lower bound 0: the path parameter never decreases).
+    progress_acceleration_max : float
+        Bound of ``|a_s| = |dv_s/dt|``, (unit of s)/s^2.
+    contouring, lag : float
+        Stage weights of ``e_con^2``, ``e_lag^2``, 1/(m^2 s).
+    terminal_contouring, terminal_lag : float
+        Terminal weights, 1/m^2.
+    progress : float
+        Weight of ``(v_s - v_s,ref)^2`` (the progress reward, `singletrack.mpc.nmpc.path`).
+    progress_acceleration : float
+        Weight of ``a_s^2``.
+    slack_weight : float
+        Weight of ``eps_slip^2 + eps_roll^2``, the slacks of the soft constraints ``|lambda_feq|,
+        |lambda_req| <= lateral_slip_max + eps_slip`` and ``|phi_b| <= roll_max + eps_roll`` (nodes
+        1..N-1; node N has the terminal roll cost only), 1/s (slip: 1, roll: rad).  Soft constraints keep
+        the QP feasible when a disturbance pushes the plan past a limit.  Measured on agile-eight
+        (N = 40, seed 0): hard slip constraints made OSQP fail ("maximum iterations reached",
+        "solved inaccurate") on 32 of the first 50 steps; with soft slips but a hard roll bound the
+        QPs turned infeasible from ~2 s and the motorcycle fell at 3-6 s; both soft: 0 fallbacks in
+        7 s.  Weight 1e6 made OSQP fail again (ill-conditioned QP); 1e4 prices a slip excess of 0.01
+        like a contouring error of 0.3 m.  0 makes both hard (the roll bound then a state bound on
+        nodes 1..N, as in `NMPCTracking`).  The steering bound stays hard.
+    backup_qpsol : str or None
+        A second `casadi.conic` plugin that re-solves the same QP when the first (`NMPCOptions.qpsol`)
+        fails, before the step counts as a failure (mode "rti"); None: no second try.  Measured on
+        agile-eight (N = 40, seed 0, hard roll bound): OSQP reached its 4000 iterations on most steps
+        from t = 1.9 s, and proxqp solved about half of those QPs.  With the soft bounds the second
+        try ran on 1 of 993 steps of two agile-eight laps (bench/nmpc_path.py), and made it succeed.
+    s0 : float or None
+        Initial path parameter; None: the projection of the initial position on the path, searched
+        over ``[0, search_span]``.
+    search_span : float or None
+        Range of the initial projection; None: the path's ``period`` (it must have one then).
+    reproject_window : float
+        Forward window (in s) of the re-projection when the plan is re-initialized.
+    """
+
+    progress_rate: float = 1.0
+    progress_rate_max: float = 1.5
+    progress_acceleration_max: float = 2.0
+    contouring: float = 10.0
+    lag: float = 10.0
+    terminal_contouring: float = 50.0
+    terminal_lag: float = 50.0
+    progress: float = 10.0
+    progress_acceleration: float = 1.0
+    slack_weight: float = 1e4
+    backup_qpsol: str | None = "proxqp"
+    s0: float | None = None
+    search_span: float | None = None
+    reproject_window: float = 2.0
+
+    def __post_init__(self) -> None:
+        for name in ("progress_rate_max", "progress_acceleration_max"):
+            positive(f"PathFollowingOptions.{name}", getattr(self, name))
+        if not (0 <= self.progress_rate <= self.progress_rate_max):
+            raise ConfigError(f"PathFollowingOptions.progress_rate = {self.progress_rate!r}; accepted: "
+                              f"0 <= progress_rate <= progress_rate_max = {self.progress_rate_max!r}")
+        for name in ("contouring", "lag", "terminal_contouring", "terminal_lag", "progress", "progress_acceleration",
+                     "slack_weight", "reproject_window"):
+            nonnegative(f"PathFollowingOptions.{name}", getattr(self, name))
+        bq = self.backup_qpsol
+        if bq is not None and not (isinstance(bq, str) and ca.has_conic(bq)):
+            raise ConfigError(f"PathFollowingOptions.backup_qpsol = {self.backup_qpsol!r}; accepted: None or an "
+                              "available casadi.conic plugin, e.g. 'proxqp', 'osqp', 'daqp'")
+        if self.s0 is not None:
+            finite("PathFollowingOptions.s0", self.s0)
+        if self.search_span is not None:
+            positive("PathFollowingOptions.search_span", self.search_span)

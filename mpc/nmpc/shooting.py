@@ -1,0 +1,328 @@
+"""The least-squares multiple-shooting OCP of the NMPC and its two solvers (RTI and full NLP).
+
+`MultipleShootingProblem` takes any discretized dynamics ``F(x, u)``, a weighted residual vector
+(cost ``J = |r(w, p)|^2``, Gauss-Newton structure), optional per-stage path constraints and box
+bounds, and transcribes the horizon of N intervals stage-wise ordered ``x0, u0, x1, u1, ..., xN``
+with the gap-closing constraints first in each stage.  The measured state and any further
+parameters (references, the previous control) are parameters of the problem.
+
+Solvers (``mode``):
+
+* ``"rti"``: real-time iteration, one Gauss-Newton SQP step per sample: the QP
+  ``min 1/2 d'(2 J_r'J_r + 2 mu I) d + 2 r'J_r d`` subject to the linearized constraints is built
+  by one CasADi function and solved by a `casadi.conic` (OSQP by default, warm-started with the
+  previous multipliers; qrqp, qpOASES); the full step is taken.  A QP that does not report
+  success, or returns a non-finite step, is a failed step.  The QP data come from ONE stage
+  function (RK4 with its forward sensitivities, `singletrack.mpc.codegen.rk4_sensitivities`)
+  mapped over the N stages and compiled to C (``qp_data``, ``codegen``).
+* ``"nlp"``: the full NLP to convergence each step (Ipopt or FATROP).
+
+Making the RTI step fast (bench/nmpc.py, all variants in one process)
+--------------------------------------------------------------------
+The monolithic QP-data function (the whole horizon as one SX graph, 4.9 million VM instructions at
+N = 40) took 24-76 ms depending on the machine's load.  The structured evaluation writes the
+dynamics as ONE stage function: the interval's RK4 map with its Jacobians by forward sensitivity
+propagation through ``f_j(x, u) -> (f, df/dx, df/du)`` (3153 SX instructions; the model Jacobian is
+sparse), chained in MX so that the body of ``f_j`` exists once; it is mapped over the N stages, as
+is each group of identical path-constraint functions, and the banded constraint Jacobian is
+assembled from the blocks (same numbers to rounding, tests/test_nmpc.py).  In the VM this alone
+halves the QP-data time; compiled to C (~5 s of gcc -O1 once, cached) it is 37x faster than the
+monolithic VM evaluation (paired replay in bench/nmpc.py, ~1.1-2 ms).  The QP (OSQP, 448 variables,
+406 constraints) then dominates the step: warm-starting its multipliers and rho = 1 cut its CPU time
+from ~3.1 to ~1.7 ms (median over 179 recorded eight-tracking QPs).  HPIPM, with the previous input
+carried as a state to make the input-rate cost stage-wise, took 4.1 ms on the same QPs (CasADi
+interface), so OSQP stays.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from singletrack._validate import one_of
+from singletrack.errors import ConfigError
+
+__all__ = ["MultipleShootingProblem"]
+
+
+class MultipleShootingProblem:
+    """A least-squares multiple-shooting OCP with its RTI (Gauss-Newton QP) and full-NLP solvers.
+
+    Decision vector ``w = (x_0, u_0, x_1, u_1, ..., x_N)``, shape ``(N (nx + nu) + nx,)``; the
+    parameter vector ``p = (x_meas, q)`` with ``x_meas`` the initial state (``x_0 = x_meas`` is the
+    first equality) and ``q`` any further parameters.  Constraints ``g`` are, per stage, the gap
+    ``x_{k+1} - F(x_k, u_k)`` first, then the path constraints of the stage.
+
+    Parameters
+    ----------
+    step : casadi.Function
+        ``F(x, u) -> x_next`` (SX-expandable), the discretized dynamics of one interval.
+    nx, nu, N : int
+    nq : int
+        Length of the extra parameter vector ``q``.
+    residuals : callable
+        ``residuals(X, U, q) -> SX`` the weighted residual vector ``r`` (cost ``|r|^2``), with
+        ``X`` a list of N+1 state and ``U`` of N control SX symbols, ``q`` an SX vector.
+    path_constraints : callable, optional
+        ``path_constraints(k, x_k, u_k) -> (g, lb, ub)`` or None, for k = 0..N-1.
+    lbx, ubx : array_like, shape (nx,)
+        State bounds on nodes 1..N (node 0 is free: it equals the measurement).
+    lbu, ubu : array_like, shape (nu,)
+    mode, solver, qpsol, max_iter, regularization, qp_tolerance, max_cpu_time, hessian :
+        As in `NMPCOptions`.
+    qp_data : {"structured", "monolithic"}
+        Evaluation of the RTI QP data (`NMPCOptions.qp_data`); both give the same numbers to rounding.
+    stage_jacobian : casadi.Function, optional
+        ``(x, u) -> (F(x, u), dF/dx, dF/du)``, shapes (nx,1), (nx,nx), (nx,nu): ``step`` with its
+        Jacobians, e.g. `singletrack.mpc.codegen.rk4_sensitivities` (small code, about half the
+        flops of AD of the expanded RK4); default: AD of ``step``.  It must be the same map as
+        ``step`` (used by mode "rti" with ``qp_data="structured"`` only; ``step`` defines the NLP).
+    codegen : bool
+        Compile the structured QP data to C (`singletrack.mpc.codegen.compile_function`); falls
+        back to CasADi's VM without a compiler.  Attribute ``codegen`` tells which one runs.
+    """
+
+    def __init__(self, step: ca.Function, nx: int, nu: int, N: int, nq: int, residuals, path_constraints=None,
+                 lbx=None, ubx=None, lbu=None, ubu=None, *, mode: str = "rti", solver: str = "ipopt",
+                 qpsol: str = "osqp", max_iter: int = 200, regularization: float = 0.0, qp_tolerance: float = 1e-6,
+                 max_cpu_time: float = 0.0, hessian: str = "auto", qp_data: str = "structured",
+                 stage_jacobian: ca.Function | None = None, codegen: bool = False) -> None:
+        one_of("MultipleShootingProblem.qp_data", qp_data, ("structured", "monolithic"))
+        self.nx, self.nu, self.N, self.mode = nx, nu, N, mode
+        structured = mode == "rti" and qp_data == "structured"
+        self.qp_data_mode = qp_data if mode == "rti" else "monolithic"
+        inf = np.full(nx, np.inf)
+        lbx = -inf if lbx is None else np.asarray(lbx, float)
+        ubx = inf if ubx is None else np.asarray(ubx, float)
+        lbu = np.full(nu, -np.inf) if lbu is None else np.asarray(lbu, float)
+        ubu = np.full(nu, np.inf) if ubu is None else np.asarray(ubu, float)
+        X = [ca.SX.sym(f"x_{k}", nx) for k in range(N + 1)]
+        U = [ca.SX.sym(f"u_{k}", nu) for k in range(N)]
+        xs, us = ca.SX.sym("x", nx), ca.SX.sym("u", nu)  # one stage's symbols (structured QP data)
+        xm, q = ca.SX.sym("x_meas", nx), ca.SX.sym("q", nq)
+        w, lbw, ubw, g, lbg, ubg = [], [], [], [], [], []
+        stage_pc = []  # structured: (k, g_k(xs, us)) of the stages with path constraints
+        for k in range(N):
+            w += [X[k], U[k]]
+            lbw += [-inf if k == 0 else lbx, lbu]
+            ubw += [inf if k == 0 else ubx, ubu]
+            if k == 0:
+                g.append(X[0] - xm)
+                lbg.append(np.zeros(nx))
+                ubg.append(np.zeros(nx))
+            if not structured:  # the whole horizon as one SX graph (NLP, monolithic QP data)
+                g.append(X[k + 1] - step(X[k], U[k]))
+            lbg.append(np.zeros(nx))
+            ubg.append(np.zeros(nx))
+            if path_constraints is not None:
+                pc = path_constraints(k, xs, us) if structured else path_constraints(k, X[k], U[k])
+                if pc is not None:
+                    if structured:
+                        stage_pc.append((k, pc[0]))
+                    else:
+                        g.append(pc[0])
+                    lbg.append(np.asarray(pc[1], float).ravel())
+                    ubg.append(np.asarray(pc[2], float).ravel())
+        w.append(X[N])
+        lbw.append(lbx)
+        ubw.append(ubx)
+        W, Pm = ca.vertcat(*w), ca.vertcat(xm, q)
+        R = residuals(X, U, q)
+        self.lbw, self.ubw = np.concatenate(lbw), np.concatenate(ubw)
+        self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
+        self.nw, self.ng = int(W.numel()), int(self.lbg.size)
+        self.cost = ca.Function("nmpc_cost", [W, Pm], [ca.sumsqr(R)])
+        self.codegen = False  # True once the QP data run as compiled C
+        self._qp_duals, self._warm_duals = None, False
+        if mode == "rti":
+            if structured:
+                fast = self._structured_qp_data(step, stage_jacobian, stage_pc, xs, us, W, Pm, R, regularization)
+                self.qp_data = fast
+                if codegen:
+                    from singletrack.mpc.codegen import compile_function
+                    compiled = compile_function(fast)
+                    if compiled is not None:
+                        self.qp_data, self.codegen = compiled, True
+                Asp = fast.sparsity_out(2)
+                Hs = fast.sparsity_out(0)
+            else:
+                G = ca.vertcat(*g)
+                Jr, Jg = ca.jacobian(R, W), ca.jacobian(G, W)
+                H = 2 * ca.mtimes(Jr.T, Jr) + 2 * regularization * ca.SX.eye(self.nw)
+                grad = 2 * ca.mtimes(Jr.T, R)
+                self.qp_data = ca.Function("nmpc_qp_data", [W, Pm], [H, grad, Jg, G, ca.sumsqr(R)],
+                                           ["w", "p"], ["H", "g", "A", "G", "J"])
+                Hs, Asp = H.sparsity(), Jg.sparsity()
+            self._warm_duals = qpsol == "osqp"
+            if qpsol == "osqp":  # polishing: the active set is then solved exactly
+                # rho 1 (OSQP's default 0.1) and the previous multipliers as warm start: median OSQP time
+                # 1.2-1.7 ms instead of 4-7 ms on 20 recorded eight-tracking QPs, same solutions to 3e-11
+                qopts = {"osqp": {"verbose": False, "eps_abs": qp_tolerance, "eps_rel": qp_tolerance, "polish": True,
+                                  "max_iter": 4000, "rho": 1.0},
+                         "warm_start_primal": True, "warm_start_dual": True, "error_on_fail": False}
+            elif qpsol == "qpoases":
+                qopts = {"printLevel": "none", "error_on_fail": False, "sparse": True}
+            else:
+                qopts = {"print_iter": False, "print_header": False, "error_on_fail": False}
+            self.qp = ca.conic("nmpc_qp", qpsol, {"h": Hs, "a": Asp}, qopts)
+        else:
+            G = ca.vertcat(*g)
+            nlp = {"x": W, "f": ca.sumsqr(R), "g": G, "p": Pm}
+            opts = {"print_time": False}
+            if solver == "ipopt":
+                opts["ipopt"] = {"print_level": 0, "max_iter": max_iter, "sb": "yes", "tol": 1e-6, "mu_init": 1e-3,
+                                 "hessian_approximation": "limited-memory" if hessian == "limited-memory"
+                                 else "exact"}
+                if max_cpu_time > 0:
+                    opts["ipopt"]["max_cpu_time"] = max_cpu_time
+            else:
+                opts.update({"structure_detection": "auto", "fatrop": {"print_level": 0, "max_iter": max_iter}})
+            self.nlp = ca.nlpsol("nmpc_nlp", solver, nlp, opts)
+
+    def _structured_qp_data(self, step, stage_jacobian, stage_pc, xs, us, W, Pm, R, regularization) -> ca.Function:
+        """The RTI QP data ``(w, p) -> (H, g, A, G, J)`` from one mapped stage function.
+
+        Same outputs as the monolithic function (the full-horizon SX graph differentiated at once),
+        but the dynamics enter through ONE stage function ``(x, u) -> (F, dF/dx, dF/du)`` evaluated
+        on all N stages by ``Function.map`` (its body exists once, so its C code is small), each
+        group of identical path-constraint functions likewise, and the least-squares part (residual
+        Jacobian, ``H = 2 J_r'J_r + 2 mu I``, ``g = 2 J_r'r``) through one SX function.  The
+        constraint Jacobian is assembled from the stage blocks (rows: ``x_0 - x_meas``, then per
+        stage the gap ``x_{k+1} - F`` with blocks ``[-dF/dx, -dF/du, I]``, then the path constraints).
+        """
+        nx, nu, N, nw = self.nx, self.nu, self.N, self.nw
+        if stage_jacobian is None:  # AD of the user's step (expanded: larger code than rk4_sensitivities)
+            xn = step(xs, us)
+            stage_jacobian = ca.Function("ms_stage", [xs, us], [xn, ca.jacobian(xn, xs), ca.jacobian(xn, us)],
+                                         {"cse": True})
+        if (stage_jacobian.n_in() != 2 or stage_jacobian.n_out() != 3 or stage_jacobian.size_in(0) != (nx, 1)
+                or stage_jacobian.size_in(1) != (nu, 1) or stage_jacobian.size_out(1) != (nx, nx)
+                or stage_jacobian.size_out(2) != (nx, nu)):
+            raise ConfigError("MultipleShootingProblem: stage_jacobian must map (x (nx,1), u (nu,1)) to "
+                              "(x_next (nx,1), dx_next/dx (nx,nx), dx_next/du (nx,nu))")
+        Jr = ca.jacobian(R, W)
+        H = 2 * ca.mtimes(Jr.T, Jr) + 2 * regularization * ca.SX.eye(nw)
+        cost = ca.Function("ms_cost", [W, Pm], [H, 2 * ca.mtimes(Jr.T, R), ca.sumsqr(R)], {"cse": True})
+        groups: dict[str, tuple[ca.Function, list[int]]] = {}
+        for k, gk in stage_pc:
+            fk = ca.Function("ms_path", [xs, us], [gk, ca.jacobian(gk, xs), ca.jacobian(gk, us)], {"cse": True})
+            groups.setdefault(fk.serialize(), (fk, []))[1].append(k)
+        Wm, Pmx = ca.MX.sym("w", nw), ca.MX.sym("p", Pm.numel())
+        body = ca.reshape(Wm[: N * (nx + nu)], nx + nu, N)
+        Xm, Um, XN = body[:nx, :], body[nx:, :], Wm[N * (nx + nu):]
+        Fn, Fx, Fu = stage_jacobian.map(N, "serial")(Xm, Um)
+        gap = ca.horzcat(Xm[:, 1:], XN) - Fn
+        pc_out = {}
+        for fk, ks in groups.values():
+            if len(ks) == 1:
+                pc_out[ks[0]] = fk(Xm[:, ks[0]], Um[:, ks[0]])
+                continue
+            Gp, Cx, Cu = fk.map(len(ks), "serial")(Xm[:, ks], Um[:, ks])
+            for i, k in enumerate(ks):
+                pc_out[k] = (Gp[:, i], Cx[:, i * nx:(i + 1) * nx], Cu[:, i * nu:(i + 1) * nu])
+        grows = [Wm[:nx] - Pmx[:nx]]
+        arows = [ca.horzcat(ca.MX.eye(nx), ca.MX(nx, nw - nx))]
+        for k in range(N):
+            off = k * (nx + nu)
+            grows.append(gap[:, k])
+            arows.append(ca.horzcat(ca.MX(nx, off), -Fx[:, k * nx:(k + 1) * nx], -Fu[:, k * nu:(k + 1) * nu],
+                                    ca.MX.eye(nx), ca.MX(nx, nw - off - 2 * nx - nu)))
+            if k in pc_out:
+                gk, Cx, Cu = pc_out[k]
+                r = gk.size1()
+                grows.append(gk)
+                arows.append(ca.horzcat(ca.MX(r, off), Cx, Cu, ca.MX(r, nw - off - nx - nu)))
+        Hc, grad, J = cost(Wm, Pmx)
+        return ca.Function("nmpc_qp_data_structured", [Wm, Pmx], [Hc, grad, ca.vertcat(*arows), ca.vertcat(*grows), J],
+                           ["w", "p"], ["H", "g", "A", "G", "J"])
+
+    def reset_warm_start(self) -> None:
+        """Forget the previous QP's multipliers (a new run must not warm-start from another one)."""
+        self._qp_duals = None
+
+    def rti_step(self, w: np.ndarray, p: np.ndarray, qp: ca.Function | None = None) -> tuple[np.ndarray | None, dict]:
+        """One Gauss-Newton SQP step from ``w`` (full step).
+
+        Parameters
+        ----------
+        w : numpy.ndarray, shape (nw,)
+            Linearization point.
+        p : numpy.ndarray, shape (nx + nq,)
+            Parameters ``(x_meas, q)``.
+        qp : casadi.Function, optional
+            Another `casadi.conic` on the same QP structure (``qp_data``'s sparsities) to solve the
+            QP with; default the problem's own ``qp``.
+
+        Returns
+        -------
+        w_new : numpy.ndarray, shape (nw,), or None
+            ``w + d``; None if the QP failed or its step is not finite.
+        stats : dict
+            ``status`` (the QP's return status), ``success``, ``cost`` (at ``w``, before the step),
+            ``iterations`` (QP iterations when reported).
+        """
+        H, grad, A, G, J = self.qp_data(w, p)
+        Gv = np.array(G).ravel()
+        args = dict(h=H, g=grad, a=A, lba=self.lbg - Gv, uba=self.ubg - Gv, lbx=self.lbw - w, ubx=self.ubw - w)
+        if self._qp_duals is not None:  # the previous QP's multipliers (OSQP: warm_start_dual)
+            args["lam_a0"], args["lam_x0"] = self._qp_duals
+        qp = self.qp if qp is None else qp
+        try:
+            sol = qp(**args)
+            st = qp.stats()
+            status = str(st.get("return_status", ""))
+            d = np.array(sol["x"]).ravel()
+            ok = bool(st.get("success", False)) and bool(np.all(np.isfinite(d)))
+        except RuntimeError as exc:  # a QP crash is a failed step, not an exception to the loop
+            st, status, ok, d = {}, f"exception: {exc}", False, None
+        self._qp_duals = (sol["lam_a"], sol["lam_x"]) if ok and self._warm_duals else None
+        iters = st.get("iter_count", st.get("n_iter", -1))
+        info = {"status": status, "success": ok, "cost": float(J),
+                "iterations": int(iters if iters is not None else -1)}
+        return (w + d if ok else None), info
+
+    def solve_nlp(self, w: np.ndarray, p: np.ndarray, lam_g=None) -> tuple[np.ndarray | None, dict]:
+        """The full NLP from ``w``; returns the solution (None on failure) and stats as `rti_step`."""
+        args = dict(x0=np.clip(w, self.lbw, self.ubw), p=p, lbx=self.lbw, ubx=self.ubw, lbg=self.lbg,
+                    ubg=self.ubg)
+        if lam_g is not None:
+            args["lam_g0"] = lam_g
+        try:
+            sol = self.nlp(**args)
+            st = self.nlp.stats()
+            status = str(st.get("return_status", ""))
+            x = np.array(sol["x"]).ravel()
+            ok = bool(np.all(np.isfinite(x))) and (bool(st.get("success", False))
+                                                    or status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"))
+        except RuntimeError as exc:
+            st, status, ok, x, sol = {}, f"exception: {exc}", False, None, None
+        info = {"status": status, "success": ok, "cost": float(sol["f"]) if ok else float("nan"),
+                "iterations": int(st.get("iter_count", -1)),
+                "lam_g": np.array(sol["lam_g"]).ravel() if ok else None}
+        return (x if ok else None), info
+
+    def split(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """States ``(N+1, nx)`` and controls ``(N, nu)`` of a decision vector."""
+        nx, nu, N = self.nx, self.nu, self.N
+        body = w[: N * (nx + nu)].reshape(N, nx + nu)
+        return np.vstack([body[:, :nx], w[None, N * (nx + nu):]]), body[:, nx:].copy()
+
+    def join(self, Xs: np.ndarray, Us: np.ndarray) -> np.ndarray:
+        """Inverse of `split`."""
+        return np.concatenate([np.hstack([Xs[:-1], Us]).ravel(), Xs[-1]])
+
+    def shift(self, w: np.ndarray, delay: float, dt: float) -> np.ndarray:
+        """The plan ``w`` (made at time 0) re-gridded to start ``delay`` s later.
+
+        States are interpolated linearly on the node grid, controls (piecewise constant) taken from
+        the interval containing each new node; past the horizon the last node and control are held.
+        ``delay`` need not be a multiple of dt (control period != dt).
+        """
+        Xs, Us = self.split(w)
+        grid = dt * np.arange(self.N + 1)
+        tn = np.minimum(grid + delay, grid[-1])
+        Xn = np.column_stack([np.interp(tn, grid, Xs[:, j]) for j in range(Xs.shape[1])])
+        idx = np.minimum(np.floor((grid[:-1] + delay) / dt + 1e-9).astype(int), self.N - 1)
+        return self.join(Xn, Us[idx])
+
+
