@@ -1,6 +1,6 @@
 """Fast evaluation of the NMPC's QP data: structured RK4 sensitivities and cached C code generation.
 
-Two pieces, used by `singletrack.mpc.nmpc.MultipleShootingProblem` (issue 5, "RTI step time"):
+Two pieces, used by `singletrack.mpc.nmpc.shooting.MultipleShootingProblem` (issue 5, "RTI step time"):
 
 * `rk4_sensitivities` builds one interval's RK4 map *with its Jacobians* by explicit forward
   sensitivity propagation: per RK4 stage ``K_i = f(x_i, u)``, ``dK_i = A(x_i, u) dx_i + B(x_i, u) du``
@@ -59,6 +59,13 @@ def rk4_sensitivities(f: ca.Function, p, h: float, substeps: int, name: str = "r
     -------
     casadi.Function
         MX function with outputs of shapes (n_x,1), (n_x,n_x), (n_x,n_u).
+
+    Notes
+    -----
+    The stages are written out rather than passed to `singletrack.models.core.rk4` on the stacked
+    variational state ``[x | Sx | Su]``: that gives the same numbers to the bit, but the stacking and
+    slicing copies (and ``A @ I`` in the first stage) made the compiled 40-stage map 15-18 % slower
+    (measured interleaved, same process, gcc -O1).
     """
     nx, nu = f.size1_in(0), f.size1_in(1)
     xs, us = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
