@@ -12,7 +12,7 @@ On (2.66) it is the velocity field of Sec. 2.6.2 (the "augmented" variant of
 `singletrack.analysis.scenarios.run_scenario`, which completes laps where the
 printed one falls).  On (2.67) the velocity field falls
 (``bench/results/ch2_scenarios.json``), so the baseline is the path-following
-NMPC (`singletrack.mpc.nmpc_path.NMPCPathFollowing`, `nmpc_lap`): the
+NMPC (`singletrack.mpc.nmpc.NMPCPathFollowing`, `nmpc_lap`): the
 feedback controller that completes the lap.
 
 ``guess="nmpc"`` (``--guess nmpc``) starts the OCP from that NMPC lap (`trajectory_guess`):
@@ -196,7 +196,7 @@ def nmpc_lap(name: str = "agile-eight-laptime", *, noise: bool = True, seed: int
     from singletrack.analysis.metrics import scenario_metrics
     from singletrack.analysis.scenarios import SCENARIOS, scenario_initial_state, scenario_reference
     from singletrack.models import IntegratorOptions, motorcycle
-    from singletrack.mpc.nmpc_path import NMPCPathFollowing
+    from singletrack.mpc.nmpc import NMPCPathFollowing
     from singletrack.mpc.simulation import MeasurementNoise, roll_limit, simulate
 
     if name not in _SCENARIO:
@@ -234,7 +234,7 @@ def nmpc_lap(name: str = "agile-eight-laptime", *, noise: bool = True, seed: int
 
 def _projected_tau(ref, X: np.ndarray, Y: np.ndarray, s0: float) -> np.ndarray:
     """Path parameter of the foot point of each (X, Y) on ``ref``, tracked sequentially from ``s0``."""
-    from singletrack.mpc.nmpc_path import project_on_path
+    from singletrack.mpc.nmpc import project_on_path
 
     out, s = np.empty(X.size), float(s0)
     for k, (x, y) in enumerate(zip(X, Y)):

@@ -11,10 +11,10 @@ VelocityFieldPathFollowing
 SteerStepController
     The demo's steer step into a steady turn (`singletrack.mpc.steer_step`).
 NMPCTracking
-    Nonlinear MPC trajectory tracking, full NLP or real-time iteration (`singletrack.mpc.nmpc`).
+    Nonlinear MPC trajectory tracking, full NLP or real-time iteration (`singletrack.mpc.nmpc.tracking`).
 NMPCPathFollowing, PathFollowingOptions
     Nonlinear MPC path following: contouring and lag errors, progress reward, the path parameter
-    as a state (`singletrack.mpc.nmpc_path`).
+    as a state (`singletrack.mpc.nmpc.path`).
 FilteredController, ModelStateFilter
     A state filter (EKF over the prediction model) in front of any controller (`singletrack.mpc.filtered`).
 DiscreteEKF, run_rider_filter, strapdown
@@ -33,8 +33,7 @@ from singletrack.mpc.estimation import (
     strapdown,
 )
 from singletrack.mpc.filtered import FilteredController, ModelStateFilter, StateFilterOptions
-from singletrack.mpc.nmpc import NMPCOptions, NMPCTracking
-from singletrack.mpc.nmpc_path import NMPCPathFollowing, PathFollowingOptions
+from singletrack.mpc.nmpc import NMPCOptions, NMPCPathFollowing, NMPCTracking, PathFollowingOptions
 from singletrack.mpc.simulation import Disturbance, MeasurementNoise, SimulationWarning, Termination, simulate
 from singletrack.mpc.steer_step import SteerStepController, SteerStepOptions
 from singletrack.mpc.velocity_field import VelocityFieldOptions, VelocityFieldPathFollowing

@@ -19,7 +19,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-
 from singletrack.errors import ConfigError
 
 __all__ = ["NDOBOptions", "DisturbanceObserver"]
