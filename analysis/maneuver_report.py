@@ -273,7 +273,7 @@ def trajectory_guess(ds, model: Model, ref, lap_start: float = 0.0) -> InitialGu
     Returns
     -------
     InitialGuess
-        ``t`` (M,) from 0, ``x`` (M, n_x), ``u`` (M, n_u), ``final_time`` the lap's duration, s.
+        ``t`` (M,) from 0, ``x`` (M, n_x), ``u`` (M, n_u), ``t_final`` the lap's duration, s.
 
     Raises
     ------
@@ -318,9 +318,9 @@ def result_summary(name: str, res: OCPResult, model: Model, baseline: dict | Non
     return {
         "maneuver": name, "status": res.status.value, "message": res.message, "solver": res.solver,
         "transcription": res.transcription, "mesh_intervals": res.N,
-        "final_time_s": res.final_time, "lap_time_s": res.final_time if "laptime" in name else None,
-        "cost": res.cost, "iterations": res.iterations, "solve_time_s": res.wall_time_s,
-        "wall_time_s": res.wall_time_s,
+        "final_time_s": res.t_final, "lap_time_s": res.t_final if "laptime" in name else None,
+        "cost": res.cost, "iterations": res.iterations, "solve_time_s": res.solve_time_s,
+        "wall_time_s": res.solve_time_s,
         "baseline_time_s": (baseline or {}).get("lap_time_s"),
         "baseline_controller": (baseline or {}).get("controller"), "baseline": baseline,
         "mesh_history": res.stats.get("mesh_history"), "total_solve_time_s": res.stats.get("total_solve_time_s"),
@@ -356,7 +356,7 @@ def write_report(name: str, res: OCPResult, model: Model, out, options: Maneuver
     try:
         corridor = options.corridor if options is not None else ManeuverOptions.corridor
         _plot_path(res, model, name, corridor, out / "path.png",
-                   f"{name}: T = {res.final_time:.3f} s ({res.status.value})\n{btxt}")
+                   f"{name}: T = {res.t_final:.3f} s ({res.status.value})\n{btxt}")
         plot_timeseries(ds, ["v_rx", "phi_b", "sigma", "omega_sigma"], out / "states.png", title=name)
         tire_vars = [k for k in ("lambda_fs", "lambda_rs", "lambda_fgamma", "lambda_rgamma", "F_fy", "F_ry",
                                  "F_fz", "F_rz") if k in ds]

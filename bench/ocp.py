@@ -60,7 +60,7 @@ def naive_opti(N: int, guess: InitialGuess, max_iter: int, reg: float) -> dict:
     Z = opti.variable(sm.nx, N + 1)
     U = opti.variable(sm.nu, N)
     p = ca.DM(sm.p_default)
-    h = float(ocp.final_time) / N  # the independent variable is tau, on [0, period]
+    h = float(ocp.t_final) / N  # the independent variable is tau, on [0, period]
     for k in range(N):
         zk, uk = Z[:, k], U[:, k]
         k1 = sm.f(zk, uk, p)
@@ -77,7 +77,7 @@ def naive_opti(N: int, guess: InitialGuess, max_iter: int, reg: float) -> dict:
     for k in range(N):
         opti.subject_to(opti.bounded(ocp.u_lo, U[:, k], ocp.u_hi))
     for c in ocp._boundary:
-        opti.subject_to(opti.bounded(ca.DM(c.lower), c.fun(Z[:, 0], Z[:, N], ocp.final_time), ca.DM(c.upper)))
+        opti.subject_to(opti.bounded(ca.DM(c.lower), c.fun(Z[:, 0], Z[:, N], ocp.t_final), ca.DM(c.upper)))
     it_, itau = sm.x.index("t"), sm.x.index("tau")
     opti.subject_to(Z[it_, 0] == 0)
     opti.subject_to(Z[itau, 0] == 0)
@@ -112,10 +112,10 @@ def ours(N: int, solver: str, guess: InitialGuess, max_iter: int, reg: float) ->
     res = ocp.solve(solver, sopts, initial_guess=guess)
     lap = time_domain_lap(res, sm, opts, NAME)
     return {"method": "radau3", "solver": solver, "N": N, "status": res.status.value, "message": res.message,
-            "success": res.success, "lap_time_s": lap.final_time, "cost": res.cost, "iterations": res.iterations,
-            "solve_time_s": res.wall_time_s, "cpu_time_s": res.stats.get("t_proc_solve"),
+            "success": res.success, "lap_time_s": lap.t_final, "cost": res.cost, "iterations": res.iterations,
+            "solve_time_s": res.solve_time_s, "cpu_time_s": res.stats.get("t_proc_solve"),
             "constraint_violation": res.constraint_violation,
-            "time_per_iteration_s": res.wall_time_s / max(res.iterations, 1)}
+            "time_per_iteration_s": res.solve_time_s / max(res.iterations, 1)}
 
 
 def isolated(fn, *args, label: dict) -> dict:
@@ -147,7 +147,7 @@ def main(argv: list[str]) -> None:
     t0 = time.perf_counter()
     ref = run_maneuver(NAME, slip_regularization=reg)
     ref_row = {"method": "reference (run_maneuver, refined)", "N": ref.N, "status": ref.status.value,
-               "lap_time_s": ref.final_time, "slip_regularization": reg, "mesh_history": ref.stats.get("mesh_history"),
+               "lap_time_s": ref.t_final, "slip_regularization": reg, "mesh_history": ref.stats.get("mesh_history"),
                "total_time_s": time.perf_counter() - t0}
     print(json.dumps(ref_row, default=str), flush=True)
     guess = spatial_guess(build_maneuver(NAME, ManeuverOptions(N=8))[1], ref)  # the reference, in tau

@@ -109,7 +109,7 @@ def build(problem: str, N: int, transcription: str = "radau3") -> tuple[OCP, Ini
     tr = TRANSCRIPTIONS[transcription]
     if problem == "cartpole-swingup":
         md = cartpole()
-        ocp = OCP(md, N, final_time=3.0, transcription=tr)
+        ocp = OCP(md, N, t_final=3.0, transcription=tr)
         ocp.set_state_bounds(p=(-2.0, 2.0))
         ocp.fix_initial(p=0.0, theta=0.0, dp=0.0, dtheta=0.0)
         ocp.fix_final(p=0.0, theta=math.pi, dp=0.0, dtheta=0.0)
@@ -121,8 +121,8 @@ def build(problem: str, N: int, transcription: str = "radau3") -> tuple[OCP, Ini
     md = motorcycle(options=MotorcycleOptions(tire="smooth"))
     ix, iu = md.x.index, md.u.index
     free = "mintime" in problem
-    ocp = OCP(md, N, final_time=None if free else T_TRACK, final_time_bounds=(0.5 * T_TRACK, 2.0 * T_TRACK),
-              final_time_guess=T_TRACK, transcription=tr,
+    ocp = OCP(md, N, t_final=None if free else T_TRACK, t_final_bounds=(0.5 * T_TRACK, 2.0 * T_TRACK),
+              t_final_guess=T_TRACK, transcription=tr,
               x_scale={"X": 10.0, "v_rx": 10.0, "phi_b": 0.5, "sigma": 0.2},
               u_scale={"lambda_fs": 0.05, "lambda_rs": 0.05})
     ocp.set_state_bounds(phi_b=(-1.0, 1.0), v_rx=(2.0, math.inf), sigma=(-0.5, 0.5))
@@ -165,12 +165,12 @@ def run(problem: str, N: int, solver: str, transcription: str = "radau3") -> dic
     it = max(res.iterations, 1)
     row = {"problem": problem, "transcription": transcription, "N": N, "solver": solver,
            "status": res.status.value, "message": res.message,
-           "success": res.success, "iterations": res.iterations, "cost": res.cost, "final_time": res.final_time,
-           "constraint_violation": res.constraint_violation, "solve_s": res.wall_time_s,
-           "build_s": total - res.wall_time_s, "fun_s": fun, "linalg_s": res.wall_time_s - fun,
+           "success": res.success, "iterations": res.iterations, "cost": res.cost, "t_final": res.t_final,
+           "constraint_violation": res.constraint_violation, "solve_s": res.solve_time_s,
+           "build_s": total - res.solve_time_s, "fun_s": fun, "linalg_s": res.solve_time_s - fun,
            "hess_s": float(st.get("t_wall_nlp_hess_l", 0.0)), "jac_s": float(st.get("t_wall_nlp_jac_g", 0.0)),
-           "per_iter_s": res.wall_time_s / it, "fun_per_iter_s": fun / it,
-           "linalg_per_iter_s": (res.wall_time_s - fun) / it,
+           "per_iter_s": res.solve_time_s / it, "fun_per_iter_s": fun / it,
+           "linalg_per_iter_s": (res.solve_time_s - fun) / it,
            "cpu_solve_s": cpu, "cpu_fun_s": cpu_fun, "cpu_per_iter_s": cpu / it, "cpu_fun_per_iter_s": cpu_fun / it,
            "cpu_linalg_per_iter_s": (cpu - cpu_fun) / it,
            "stage_nx": int(ocp.model.nx + (1 if ocp.free_time else 0) + (ocp.model.nx if "periodic" in problem

@@ -56,14 +56,14 @@ class InitialGuess:
         Increasing times (any origin); mapped linearly onto [0, T].
     x : numpy.ndarray, shape (M, n_x)
     u : numpy.ndarray, shape (M, n_u) or (M-1, n_u)
-    final_time : float or None
+    t_final : float or None
         Guess of T (default ``t[-1] - t[0]``).
     """
 
     t: np.ndarray
     x: np.ndarray
     u: np.ndarray
-    final_time: float | None = None
+    t_final: float | None = None
 
     def __post_init__(self) -> None:
         t = np.asarray(self.t, dtype=float)
@@ -110,11 +110,11 @@ class OCP:
     model : Model
     N : int
         Mesh intervals (>= 1).
-    final_time : float or None
+    t_final : float or None
         Fixed horizon T, s; None for a free final time.
-    final_time_bounds : (float, float)
+    t_final_bounds : (float, float)
         Bounds of a free T, s.
-    final_time_guess : float or None
+    t_final_guess : float or None
         Initial guess of a free T (default: geometric mean of finite bounds, else 1).
     transcription : TranscriptionOptions, optional
         Radau collocation of degree 3 by default.
@@ -125,13 +125,13 @@ class OCP:
 
     Examples
     --------
-    >>> ocp = OCP(model, N=50, final_time=None, final_time_bounds=(0.1, 10.0))  # doctest: +SKIP
+    >>> ocp = OCP(model, N=50, t_final=None, t_final_bounds=(0.1, 10.0))  # doctest: +SKIP
     >>> ocp.fix_initial(q=0.0, v=0.0); ocp.fix_final(q=1.0, v=0.0)              # doctest: +SKIP
     >>> ocp.minimize_final_time(); res = ocp.solve()                            # doctest: +SKIP
     """
 
-    def __init__(self, model: Model, N: int, *, final_time: float | None = None,
-                 final_time_bounds: tuple[float, float] = (1e-3, 1e3), final_time_guess: float | None = None,
+    def __init__(self, model: Model, N: int, *, t_final: float | None = None,
+                 t_final_bounds: tuple[float, float] = (1e-3, 1e3), t_final_guess: float | None = None,
                  transcription: TranscriptionOptions | None = None, p=None,
                  x_scale: Mapping[str, float] | None = None, u_scale: Mapping[str, float] | None = None) -> None:
         if not isinstance(model, Model):
@@ -143,17 +143,17 @@ class OCP:
         self.transcription = transcription or TranscriptionOptions()
         if not isinstance(self.transcription, TranscriptionOptions):
             raise ConfigError(f"OCP: transcription must be TranscriptionOptions, got {type(self.transcription).__name__}")
-        self.free_time = final_time is None
-        if not self.free_time and not (final_time > 0 and math.isfinite(final_time)):
-            raise ConfigError(f"OCP: final_time = {final_time!r}; accepted: finite > 0 or None (free)")
-        lo, hi = (float(v) for v in final_time_bounds)
+        self.free_time = t_final is None
+        if not self.free_time and not (t_final > 0 and math.isfinite(t_final)):
+            raise ConfigError(f"OCP: t_final = {t_final!r}; accepted: finite > 0 or None (free)")
+        lo, hi = (float(v) for v in t_final_bounds)
         if not (0 < lo <= hi):
-            raise ConfigError(f"OCP: final_time_bounds = {final_time_bounds!r}; accepted: 0 < lower <= upper")
-        self.final_time = final_time
+            raise ConfigError(f"OCP: t_final_bounds = {t_final_bounds!r}; accepted: 0 < lower <= upper")
+        self.t_final = t_final
         self.T_bounds = (lo, hi)
-        if final_time_guess is None:
-            final_time_guess = math.sqrt(lo * hi) if math.isfinite(hi) else max(1.0, lo)
-        self.T_guess = float(final_time if final_time is not None else final_time_guess)
+        if t_final_guess is None:
+            t_final_guess = math.sqrt(lo * hi) if math.isfinite(hi) else max(1.0, lo)
+        self.T_guess = float(t_final if t_final is not None else t_final_guess)
         self.p = np.asarray(model.p_default if p is None else p, dtype=float).reshape(-1)
         if self.p.size != model.n_p:
             raise ConfigError(f"OCP: p has {self.p.size} entries; accepted: {model.n_p}")
@@ -259,7 +259,7 @@ class OCP:
     def minimize_final_time(self, weight: float = 1.0) -> None:
         """Mayer cost ``weight * T`` (free final time)."""
         if not self.free_time:
-            raise ConfigError("minimize_final_time: the OCP has a fixed final_time; pass final_time=None")
+            raise ConfigError("minimize_final_time: the OCP has a fixed t_final; pass t_final=None")
         self.set_mayer(lambda x0, xT, T: weight * T)
 
     # ------------------------------------------------------------------ NLP
@@ -301,7 +301,7 @@ class OCP:
             kinds.append((kind, n))
             return v * ca.DM(scale) if n else v
 
-        T_lo, T_hi = (self.T_bounds if self.free_time else (self.final_time, self.final_time))
+        T_lo, T_hi = (self.T_bounds if self.free_time else (self.t_final, self.t_final))
         for k in range(N + 1):
             if k == 0:
                 xl, xh = self.x0_lo, self.x0_hi
@@ -313,7 +313,7 @@ class OCP:
             hi = np.concatenate([xh, [T_hi] * nT, [np.inf] * nc])
             S = new(f"S{k}", nxs, lo, hi, sx, "x")
             Xs.append(S[:nx])
-            Ts.append(S[nx] if nT else ca.DM(self.final_time))
+            Ts.append(S[nx] if nT else ca.DM(self.t_final))
             Cs.append(S[nx + nT:] if nc else None)
             nx_list.append(nxs)
             if k < N:
@@ -405,15 +405,15 @@ class OCP:
             U = np.tile(np.clip(np.zeros(nu), self.u_lo, self.u_hi), (N + 1, 1))
             g = InitialGuess(frac, X, U, self.T_guess)
         elif isinstance(guess, OCPResult):
-            g = InitialGuess(guess.t, guess.x, guess.u, guess.final_time)
+            g = InitialGuess(guess.t, guess.x, guess.u, guess.t_final)
         elif isinstance(guess, InitialGuess):
             g = guess
         else:
             raise ConfigError(f"solve: initial_guess of type {type(guess).__name__}; accepted: None, "
                               "InitialGuess, OCPResult")
-        T = float(g.final_time if g.final_time is not None else g.t[-1] - g.t[0])
+        T = float(g.t_final if g.t_final is not None else g.t[-1] - g.t[0])
         if not self.free_time:
-            T = self.final_time
+            T = self.t_final
         T = min(max(T, self.T_bounds[0]), self.T_bounds[1]) if self.free_time else T
         nodes = np.linspace(0, 1, N + 1)
         Xn, Un = g.at(nodes)
@@ -568,7 +568,7 @@ class OCP:
     def _result(self, pc, wt, cost, status, msg, solver, stats, wall, viol, lam_x, lam_g) -> OCPResult:
         N, nx, nu = self.N, self.model.nx, self.model.nu
         w = wt * pc["wscale"]
-        X, U, i, T = [], [], 0, self.final_time
+        X, U, i, T = [], [], 0, self.t_final
         for k in range(N + 1):
             s = w[i:i + pc["nxs"]]
             X.append(s[:nx])
@@ -590,7 +590,7 @@ class OCP:
         return OCPResult(
             status=status, message=str(msg), solver=solver, transcription=self.transcription.label,
             t=np.linspace(0.0, float(T), N + 1), x=np.array(X), u=np.array(U).reshape(N, nu),
-            final_time=float(T), cost=float(cost), iterations=iters, wall_time_s=float(wall),
+            t_final=float(T), cost=float(cost), iterations=iters, solve_time_s=float(wall),
             constraint_violation=float(viol), state_names=tuple(self.model.state_names),
             control_names=tuple(self.model.control_names), p=self.p.copy(), stats=keep, w=w,
             lam_x=lam_x, lam_g=lam_g, layout=pc["layout"], path_function=path_fun, x_scale=self.x_scale.copy(),

@@ -119,10 +119,10 @@ class OCPResult:
         States at the nodes.
     u : numpy.ndarray, shape (N, n_u)
         Control of each interval (held constant over it).
-    final_time : float
+    t_final : float
     cost : float
     iterations : int
-    wall_time_s : float
+    solve_time_s : float
         Wall time of the solver call, s.
     constraint_violation : float
         Max violation of constraints and bounds at the returned point.
@@ -147,10 +147,10 @@ class OCPResult:
     t: np.ndarray
     x: np.ndarray
     u: np.ndarray
-    final_time: float
+    t_final: float
     cost: float
     iterations: int
-    wall_time_s: float
+    solve_time_s: float
     constraint_violation: float
     state_names: tuple
     control_names: tuple
@@ -201,9 +201,9 @@ class OCPResult:
                     data[k] = xr.DataArray(v, dims="control_time", attrs={"units": model.output_units[k]})
         ds = xr.Dataset(data, coords={"time": self.t, "control_time": self.t[:-1]})
         ds.attrs.update(status=self.status.value, message=self.message, solver=self.solver,
-                        transcription=self.transcription, final_time=float(self.final_time),
+                        transcription=self.transcription, t_final=float(self.t_final),
                         cost=float(self.cost), iterations=int(self.iterations),
-                        wall_time_s=float(self.wall_time_s))
+                        solve_time_s=float(self.solve_time_s))
         return ds
 
     def verify(self, model: Model, *, resolution: int = 4,

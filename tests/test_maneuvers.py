@@ -52,7 +52,7 @@ def test_kinematic_guess_lies_on_the_curve(agile):
         val = np.array(f_geo(guess.x[k], guess.u[k], md.p_default)).ravel()
         # tau(s) of the parametric path is a Newton solution (1e-12) of the arc-length table (~1e-10 m)
         np.testing.assert_allclose(val, 0.0, atol=1e-6)
-    assert guess.final_time == pytest.approx(curve.length / guess.x[0, md.x.index("v_rx")], rel=1e-12)
+    assert guess.t_final == pytest.approx(curve.length / guess.x[0, md.x.index("v_rx")], rel=1e-12)
     # the "8" turns 0 in total (paths.py): psi is periodic, as the OCP's boundary conditions require
     assert guess.x[-1, md.x.index("psi")] == pytest.approx(guess.x[0, md.x.index("psi")], abs=1e-9)
 
@@ -124,7 +124,7 @@ def test_spatial_guess_is_the_kinematic_lap_in_curvilinear_coordinates(agile, ag
     # independent variable tau, state t: the time-domain guess's own samples, reordered
     np.testing.assert_allclose(sg.t, guess.x[:, md.x.index("tau")], rtol=0, atol=1e-15)
     np.testing.assert_allclose(sg.x[:, zi("t")], guess.t - guess.t[0], rtol=0, atol=1e-15)
-    assert sg.final_time == pytest.approx(8.0, abs=1e-12)  # the period of (2.67)
+    assert sg.t_final == pytest.approx(8.0, abs=1e-12)  # the period of (2.67)
 
 
 def test_lap_tire_constraints_bound_the_coupled_laws_stable_range(agile_spatial):
@@ -201,7 +201,7 @@ def test_agile_eight_optimum_is_not_slower_than_the_nmpc_lap(agile_optimum, agil
     # the issue: an optimum slower than a feedback controller on the same curve means a bug.  The NMPC's plant has
     # the coupled law (2.61)-(2.62), the OCP its smooth form; the NMPC lap is not flying (it starts at speed on
     # the reference's steady turn), a weaker condition than periodicity only for the OCP.
-    assert agile_optimum.final_time <= agile_nmpc_lap.lap_time_s
+    assert agile_optimum.t_final <= agile_nmpc_lap.lap_time_s
 
 
 @pytest.mark.slow
@@ -216,7 +216,7 @@ def test_eight_laptime_beats_the_velocity_field_baseline():
 
     base = baseline_lap("eight-laptime")
     assert base["termination"] == "completed" and base["lap_time_s"] is not None
-    assert res.final_time <= base["lap_time_s"]
+    assert res.t_final <= base["lap_time_s"]
 
 
 @pytest.mark.slow
@@ -282,7 +282,7 @@ def test_trajectory_guess_maps_the_simulated_states_onto_the_ocp(agile):
     f = lambda s, c: -0.1 + 0.95 * s + 0.05 * np.sin(s) - c  # noqa: E731
     t_a, t_b = brentq(f, 0.0, 1.0, args=(0.0,), xtol=1e-14), brentq(f, 7.0, 9.0, args=(8.0,), xtol=1e-14)
     # the cuts interpolate tau linearly between 20 ms samples: error <= dt^2 max|tau''| / 8 / min tau' ~ 3e-6 s
-    assert g.final_time == pytest.approx(t_b - t_a, abs=1e-5)
+    assert g.t_final == pytest.approx(t_b - t_a, abs=1e-5)
     assert g.x[0, ix("tau")] == 0.0 and g.x[-1, ix("tau")] == pytest.approx(float(ref.period), abs=1e-15)
     # inner samples: the projection recovers the known tau (Newton to ~1e-10 on an exact curve point)
     inner = slice(1, -1)
@@ -301,7 +301,7 @@ def test_trajectory_guess_maps_the_simulated_states_onto_the_ocp(agile):
     xs, _ = g.at(frac)
     for n in ("X", "Y", "phi_b", "v_rx"):
         # linear interpolation of the same samples; the first and last intervals end at the interpolated cuts
-        np.testing.assert_allclose(xs[1:-1, ix(n)], np.interp(t_a + frac[1:-1] * g.final_time, t, ds[n].values),
+        np.testing.assert_allclose(xs[1:-1, ix(n)], np.interp(t_a + frac[1:-1] * g.t_final, t, ds[n].values),
                                    atol=1e-4)
     # every guess point lies on the curve at its tau: the OCP's e_t = 0 (and e_n = 0) hold
     f_geo = ocp._path[0].fun
@@ -347,4 +347,4 @@ def test_agile_eight_from_the_nmpc_lap_is_not_slower_than_the_nmpc(agile_nmpc_la
     pos, roll = verification_errors(res, md)
     assert pos < 0.01 and roll < 0.5  # the issue's verification criteria (1 cm, 0.5 deg)
     # the issue: an optimum slower than a feedback controller on the same curve means a bug
-    assert res.final_time <= lap.lap_time_s
+    assert res.t_final <= lap.lap_time_s

@@ -31,7 +31,7 @@ def double_integrator() -> Model:
 
 
 def min_time_di(d: float, N: int, tr: TranscriptionOptions) -> OCP:
-    ocp = OCP(double_integrator(), N, final_time=None, final_time_bounds=(0.1, 20.0), transcription=tr)
+    ocp = OCP(double_integrator(), N, t_final=None, t_final_bounds=(0.1, 20.0), transcription=tr)
     ocp.fix_initial(q=0.0, v=0.0)
     ocp.fix_final(q=d, v=0.0)
     ocp.minimize_final_time()
@@ -45,7 +45,7 @@ def test_min_time_double_integrator_bang_bang(tr):
     assert res.status is Status.SOLVED, res.message
     # T = 2 sqrt(d) for |u| <= 1 rest-to-rest; the switch at T/2 falls on a node for even N,
     # so every scheme is exact for the piecewise-constant optimum: 1e-6 relative (acceptance).
-    assert res.final_time == pytest.approx(2.0 * math.sqrt(d), rel=1e-6)
+    assert res.t_final == pytest.approx(2.0 * math.sqrt(d), rel=1e-6)
     # bang-bang: +1 on the first half, -1 on the second (1e-6: Ipopt's interior-point distance to the bound)
     np.testing.assert_allclose(res.u[:20, 0], 1.0, atol=1e-6)
     np.testing.assert_allclose(res.u[20:, 0], -1.0, atol=1e-6)
@@ -74,7 +74,7 @@ def cycloid_time(xf: float, yf: float, g: float = 9.81) -> float:
 
 def _brach_time(N: int) -> float:
     xf, yf = 2.0, 1.0
-    ocp = OCP(brachistochrone(), N, final_time=None, final_time_bounds=(0.05, 5.0), final_time_guess=1.0,
+    ocp = OCP(brachistochrone(), N, t_final=None, t_final_bounds=(0.05, 5.0), t_final_guess=1.0,
               transcription=RADAU)
     ocp.fix_initial(x=0.0, y=0.0, v=0.0)
     ocp.fix_final(x=xf, y=yf)
@@ -83,7 +83,7 @@ def _brach_time(N: int) -> float:
                                                                  np.linspace(0, 4, 11)]), np.full((11, 1), 1.0))
     res = ocp.solve("ipopt", {"tol": 1e-12}, initial_guess=guess)
     assert res.status is Status.SOLVED, res.message
-    return res.final_time
+    return res.t_final
 
 
 def test_brachistochrone_free_time_matches_cycloid():
@@ -120,7 +120,7 @@ def riccati_cost(x0, T):
 
 
 def lq_ocp(tr, N=50):
-    ocp = OCP(lq_model(), N, final_time=2.0, transcription=tr)
+    ocp = OCP(lq_model(), N, t_final=2.0, transcription=tr)
     ocp.fix_initial(a=1.0, b=0.0)
     ocp.set_lagrange(lambda x, u, p: x[0] ** 2 + 0.5 * x[1] ** 2 + 0.1 * u[0] ** 2)
     return ocp
@@ -155,7 +155,7 @@ def test_collocation_convergence_order():
                           control_names=["u"])
     exact = lambda t: 0.5 * (math.sin(t) - math.cos(t)) + 1.5 * math.exp(-t)  # noqa: E731  y(0) = 1
     for N in (4, 8):
-        ocp = OCP(m, N, final_time=4.0, transcription=TranscriptionOptions(method="radau", degree=2))
+        ocp = OCP(m, N, t_final=4.0, transcription=TranscriptionOptions(method="radau", degree=2))
         ocp.fix_initial(y=1.0, t=0.0)
         ocp.set_control_bounds(u=(0.0, 0.0))
         res = ocp.solve("ipopt", {"tol": 1e-14})
@@ -170,12 +170,12 @@ def test_warm_start_reduces_iterations():
     c2 = nxt.solve("ipopt")
     w2 = nxt.solve("ipopt", initial_guess=cold)
     assert w2.status is Status.SOLVED and c2.status is Status.SOLVED
-    assert w2.final_time == pytest.approx(2 * math.sqrt(1.05), rel=1e-6)
+    assert w2.t_final == pytest.approx(2 * math.sqrt(1.05), rel=1e-6)
     assert w2.iterations < c2.iterations
 
 
 def test_infeasible_returns_status_and_best_iterate():
-    ocp = OCP(double_integrator(), 20, final_time=1.0)  # |u| <= 1 reaches at most 0.25 at rest in 1 s
+    ocp = OCP(double_integrator(), 20, t_final=1.0)  # |u| <= 1 reaches at most 0.25 at rest in 1 s
     ocp.fix_initial(q=0.0, v=0.0)
     ocp.fix_final(q=1.0, v=0.0)
     ocp.set_lagrange(lambda x, u, p: u[0] ** 2)
@@ -210,12 +210,12 @@ def test_fatrop_matches_ipopt(tr):
     a = min_time_di(1.3, 30, tr).solve("ipopt", {"tol": 1e-10})
     b = min_time_di(1.3, 30, tr).solve("fatrop", {"tol": 1e-10})
     assert b.status is Status.SOLVED, b.message
-    assert b.final_time == pytest.approx(a.final_time, rel=1e-7)  # same NLP, both to tol 1e-10
+    assert b.t_final == pytest.approx(a.t_final, rel=1e-7)  # same NLP, both to tol 1e-10
 
 
 def periodic_min_time_di(N: int, tr: TranscriptionOptions) -> OCP:
     """q: 0 -> 1 with |v| <= 1 and v(T) = v(0), min T: the optimum is v = 1 throughout, T = 1 s."""
-    ocp = OCP(double_integrator(), N, final_time=None, final_time_bounds=(0.1, 10.0), final_time_guess=2.0,
+    ocp = OCP(double_integrator(), N, t_final=None, t_final_bounds=(0.1, 10.0), t_final_guess=2.0,
               transcription=tr)
     ocp.set_state_bounds(v=(-1.0, 1.0))
     ocp.fix_initial(q=0.0)
@@ -235,9 +235,9 @@ def test_fatrop_periodic_free_time_structure(tr):
     assert a.status is Status.SOLVED and b.status is Status.SOLVED, (a.message, b.message)
     assert b.stats["N"] == 20  # FATROP ran on our 20 stages, not a fallback to one dense stage
     # both relax v <= 1 by bound_relax_factor 1e-8, so T = 1/(1 + 1e-8): 1e-7 is 10x that relaxation
-    assert a.final_time == pytest.approx(1.0, rel=1e-7)
+    assert a.t_final == pytest.approx(1.0, rel=1e-7)
     # same NLP, same optimum: the issue's acceptance (1e-6 relative) with margin; both stop at tol 1e-10
-    assert b.final_time == pytest.approx(a.final_time, rel=1e-9)
+    assert b.t_final == pytest.approx(a.t_final, rel=1e-9)
     np.testing.assert_allclose(b.x[:, 1], 1.0, atol=1e-6)  # v = 1 at every node (bound-relaxation level)
 
 
@@ -251,7 +251,7 @@ def test_fatrop_status_and_options():
     # an option FATROP does take passes (mu_init exists in FATROP 0.x and 1.x)
     ok = min_time_di(1.3, 30, RADAU).solve("fatrop", {"mu_init": 0.1, "tol": 1e-10})
     assert ok.status is Status.SOLVED
-    assert ok.final_time == pytest.approx(2.0 * math.sqrt(1.3), rel=1e-6)  # bang-bang optimum, cf. above
+    assert ok.t_final == pytest.approx(2.0 * math.sqrt(1.3), rel=1e-6)  # bang-bang optimum, cf. above
     assert ok.stats["fatrop.compute_sd_time"] > 0.0  # FATROP's own timers reach OCPResult.stats
 
 

@@ -23,7 +23,7 @@ def test_control_dependent_constraint_binds_at_the_interval_end(method):
     # binds at the interval's end: u_k = 1 - x_{k+1}.  Every scheme here integrates x' = u_k exactly, so
     # x_{k+1} = x_k + h u_k, hence x_{k+1} = (x_k + h) / (1 + h) and x(1) = 1 - (1 + h)^-N in closed form.
     N = 10
-    ocp = OCP(_integrator_model(), N, final_time=1.0, transcription=TranscriptionOptions(method=method))
+    ocp = OCP(_integrator_model(), N, t_final=1.0, transcription=TranscriptionOptions(method=method))
     ocp.fix_initial(x=0.0)
     ocp.add_path_constraint(lambda x, u, p: x[0] + u[0], -np.inf, 1.0, name="x_plus_u")
     ocp.set_mayer(lambda x0, xT, T: -xT[0])
@@ -39,7 +39,7 @@ def test_control_dependent_constraint_binds_at_the_interval_end(method):
 def test_state_only_rows_are_not_repeated():
     # a state-only row at the interval end would duplicate the next node's row (LICQ); only u-rows are added
     N = 6
-    ocp = OCP(_integrator_model(), N, final_time=1.0)
+    ocp = OCP(_integrator_model(), N, t_final=1.0)
     ocp.add_path_constraint(lambda x, u, p: ca.vertcat(x[0], x[0] + u[0]), [-5.0, -5.0], [5.0, 5.0])
     pc = ocp._build()
     d = 3  # Radau degree: the node and d - 1 inner points per interval, plus the last node

@@ -136,7 +136,7 @@ def _ray_ocp(model, p, names, hi: np.ndarray, d: np.ndarray, T: float, N: int):
     from singletrack.ocp.transcription import TranscriptionOptions
 
     dn = d / float(d @ d)
-    ocp = OCP(model, N, final_time=T, p=p, transcription=TranscriptionOptions(method="radau", degree=3),
+    ocp = OCP(model, N, t_final=T, p=p, transcription=TranscriptionOptions(method="radau", degree=3),
               x_scale=dict(zip(names, hi)))
     ocp.set_state_bounds(**{nm: (-10 * h, 10 * h) for nm, h in zip(names, hi)})
     ocp.fix_final(**{nm: 0.0 for nm in names})

@@ -207,7 +207,7 @@ def build_lane_change(options: ManeuverOptions, lc: LaneChange | None = None, *,
     md = motorcycle(options=MotorcycleOptions(tire=tire, sharpness=options.sharpness))
     v_g = options.v_guess or 12.0
     T_g = lc.length / v_g
-    ocp = OCP(md, options.N, final_time=None, final_time_bounds=(0.2 * T_g, 5.0 * T_g), final_time_guess=T_g,
+    ocp = OCP(md, options.N, t_final=None, t_final_bounds=(0.2 * T_g, 5.0 * T_g), t_final_guess=T_g,
               transcription=TranscriptionOptions(method=options.transcription, degree=options.degree),
               x_scale={"X": lc.length, "Y": lc.offset, "v_rx": 10.0, "phi_b": 0.5, "sigma": 0.2})
     phi_max, steer_max = math.radians(options.phi_max_deg), math.radians(options.steer_max_deg)

@@ -138,7 +138,7 @@ def build_maneuver(name: str, options: ManeuverOptions | None = None, *, trackin
     path_len = tr.path().length
     v_g = options.v_guess or guess_speed(tr, md)
     T_g = path_len / v_g
-    ocp = OCP(md, options.N, final_time=tracking_time, final_time_bounds=(0.2 * T_g, 5.0 * T_g), final_time_guess=T_g,
+    ocp = OCP(md, options.N, t_final=tracking_time, t_final_bounds=(0.2 * T_g, 5.0 * T_g), t_final_guess=T_g,
               transcription=TranscriptionOptions(method=options.transcription, degree=options.degree),
               x_scale=dict(LAP_X_SCALE, tau=tau_end),
               u_scale={"nu": tau_end / T_g, "lambda_fs": 0.05, "lambda_rs": 0.05})
@@ -201,7 +201,7 @@ def _build_lap_spatial(name: str, options: ManeuverOptions) -> tuple[OCP, Model,
     tau_end = float(tr.period)
     v_g = options.v_guess or guess_speed(tr, base)
     T_g = tr.path().length / v_g
-    ocp = OCP(sm, options.N, final_time=tau_end,
+    ocp = OCP(sm, options.N, t_final=tau_end,
               transcription=TranscriptionOptions(method=options.transcription, degree=options.degree),
               x_scale={"e_n": 1.0, "e_psi": 0.2, "v_rx": 10.0, "phi_b": 0.5, "sigma": 0.2, "t": T_g,
                        "tau": tau_end},
@@ -258,8 +258,8 @@ def time_domain_lap(res: OCPResult, sm: Model, options: ManeuverOptions, name: s
     nu = np.where(dt > 0, np.diff(tau) / np.where(dt > 0, dt, 1.0), 0.0)
     return OCPResult(
         status=res.status, message=res.message, solver=res.solver, transcription=res.transcription,
-        t=t, x=np.column_stack([xb, tau]), u=np.column_stack([res.u, nu]), final_time=float(t[-1] - t[0]),
-        cost=res.cost, iterations=res.iterations, wall_time_s=res.wall_time_s,
+        t=t, x=np.column_stack([xb, tau]), u=np.column_stack([res.u, nu]), t_final=float(t[-1] - t[0]),
+        cost=res.cost, iterations=res.iterations, solve_time_s=res.solve_time_s,
         constraint_violation=res.constraint_violation, state_names=tuple(md.state_names),
         control_names=tuple(md.control_names), p=res.p, stats=dict(res.stats, formulation="spatial"),
         path_function=_lap_path_function(name, md, options),

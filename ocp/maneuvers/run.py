@@ -70,7 +70,7 @@ def run_maneuver(name: str, *, initial_guess: InitialGuess | OCPResult | None = 
         guess = spatial_guess(model, initial_guess) if spatial else initial_guess
     solver_opts = {"max_iter": opts.max_iter}
     if opts.homotopy:
-        track, _, _ = build_maneuver(name, opts, tracking_time=float(guess.final_time))
+        track, _, _ = build_maneuver(name, opts, tracking_time=float(guess.t_final))
         first = track.solve(opts.solver, solver_opts, initial_guess=guess)
         if first.success:
             guess = first
@@ -79,9 +79,9 @@ def run_maneuver(name: str, *, initial_guess: InitialGuess | OCPResult | None = 
     while True:
         raw = ocp.solve(opts.solver, solver_opts, initial_guess=guess)
         res = time_domain_lap(raw, model, opts, name) if spatial else raw
-        total += res.wall_time_s
-        entry = {"N": N, "status": res.status.value, "final_time_s": res.final_time, "iterations": res.iterations,
-                 "solve_time_s": res.wall_time_s, "verify_position_m": None, "verify_roll_deg": None}
+        total += res.solve_time_s
+        entry = {"N": N, "status": res.status.value, "final_time_s": res.t_final, "iterations": res.iterations,
+                 "solve_time_s": res.solve_time_s, "verify_position_m": None, "verify_roll_deg": None}
         history.append(entry)
         if not (opts.refine and res.success):
             break
