@@ -141,7 +141,8 @@ class _QuinticSpline:
     def eval(self, x: np.ndarray, order: int) -> np.ndarray:
         """v and its derivatives 0..order, shape (order+1,) + x.shape."""
         if self.period is not None:
-            x = self.x0 + np.mod(x - self.x0, self.period)
+            # one numpy call when x[0] = 0 (a closed path's table): this sits on the control loop's hot path
+            x = np.mod(x, self.period) if self.x0 == 0.0 else self.x0 + np.mod(x - self.x0, self.period)
         return self.pp.eval(x, order)
 
 
