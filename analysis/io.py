@@ -26,7 +26,8 @@ import xarray as xr
 
 from singletrack.errors import ConfigError
 
-__all__ = ["atomic_path", "h5netcdf_available", "save_dataset", "load_dataset", "save_json", "load_json", "netcdf_safe", "to_jsonable"]
+__all__ = ["atomic_path", "h5netcdf_available", "save_dataset", "load_dataset", "save_json", "load_json", "netcdf_safe",
+           "to_jsonable"]
 
 _TMP_SUFFIX = ".tmp"
 # Marks int64 variables narrowed to int32 for NetCDF-3 so that load_dataset restores the dtype.

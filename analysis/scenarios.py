@@ -36,7 +36,8 @@ from singletrack.mpc.simulation import MeasurementNoise, roll_limit, simulate
 from singletrack.mpc.velocity_field import VelocityFieldOptions, VelocityFieldPathFollowing
 from singletrack.ocp import paths
 
-__all__ = ["ScenarioSpec", "SCENARIOS", "ScenarioResult", "run_scenario", "scenario_reference", "scenario_initial_state"]
+__all__ = ["ScenarioSpec", "SCENARIOS", "ScenarioResult", "run_scenario", "scenario_reference",
+           "scenario_initial_state"]
 
 ControllerKind = Literal["eic", "velocity-field"]
 

@@ -27,7 +27,12 @@ import numpy as np
 
 from singletrack.analysis.io import save_json
 from singletrack.models.contact.beam_spring import (
-    Algorithm1Options, algorithm1, beam_network, network_kkt, solve_beam_spring)
+    Algorithm1Options,
+    algorithm1,
+    beam_network,
+    network_kkt,
+    solve_beam_spring,
+)
 from singletrack.models.contact.cg import grid_compliance
 from singletrack.models.contact.pressure import fourier_michell, normal_pressure, patch_radii, tilted_pressure
 from singletrack.models.contact.stick_slip import halfspace_compliance, solve_tangential
@@ -74,7 +79,6 @@ def main():
     out = {"load_average_start": list(os.getloadavg())}
     net = network()
     out["N"] = net.n
-    glim = net.mu * net.fz
 
     # 1. Algorithm 1
     res = {}

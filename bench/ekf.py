@@ -31,7 +31,15 @@ from singletrack.analysis.estimate_report import CALIBRATION_SEED_OFFSET, conver
 from singletrack.analysis.io import save_json
 from singletrack.analysis.rides import RideOptions, synthetic_ride
 from singletrack.models import rider_ch5 as rc
-from singletrack.mpc.estimation import ANGLES, RiderFilterOptions, chi2_band, nees, run_rider_filter, strapdown, rider_inputs
+from singletrack.mpc.estimation import (
+    ANGLES,
+    RiderFilterOptions,
+    chi2_band,
+    nees,
+    rider_inputs,
+    run_rider_filter,
+    strapdown,
+)
 
 DEG = 180 / math.pi
 TABLE_5_2 = {  # mean, SD (deg), printed

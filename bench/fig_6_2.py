@@ -16,7 +16,7 @@ from matplotlib.figure import Figure
 
 from singletrack.analysis.plots import save_figure
 from singletrack.models.rider_bicycle import rider_bicycle, steering_angle_from_input
-from singletrack.mpc.balance import HSMCOptions, HierarchicalSMC
+from singletrack.mpc.balance import HierarchicalSMC, HSMCOptions
 from singletrack.mpc.simulation import Disturbance, simulate
 
 ROOT = Path(__file__).resolve().parents[1]

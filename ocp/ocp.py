@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from singletrack._validate import instance_of
 from singletrack.errors import ConfigError
 from singletrack.models.core import Model
 from singletrack.ocp.result import OCPResult, status_from_stats
@@ -141,8 +142,7 @@ class OCP:
         self.model = model
         self.N = int(N)
         self.transcription = transcription or TranscriptionOptions()
-        if not isinstance(self.transcription, TranscriptionOptions):
-            raise ConfigError(f"OCP: transcription must be TranscriptionOptions, got {type(self.transcription).__name__}")
+        instance_of("OCP: transcription", self.transcription, TranscriptionOptions)
         self.free_time = t_final is None
         if not self.free_time and not (t_final > 0 and math.isfinite(t_final)):
             raise ConfigError(f"OCP: t_final = {t_final!r}; accepted: finite > 0 or None (free)")
@@ -391,7 +391,7 @@ class OCP:
 
     def _guess_vector(self, pc, guess) -> np.ndarray:
         """Physical initial guess of the NLP variables, shape (n_w,)."""
-        N, nx, nu = self.N, self.model.nx, self.model.nu
+        N, nu = self.N, self.model.nu
         scheme = pc["scheme"]
         if guess is None:
             def mid(lo, hi):

@@ -68,7 +68,7 @@ class CurveFrame:
     period: float | None = None
 
     @classmethod
-    def from_expression(cls, tau: ca.SX, X: ca.SX, Y: ca.SX, period: float | None = None) -> "CurveFrame":
+    def from_expression(cls, tau: ca.SX, X: ca.SX, Y: ca.SX, period: float | None = None) -> CurveFrame:
         """The frame of ``P(tau) = (X(tau), Y(tau))`` (SX expressions of the scalar SX symbol ``tau``)."""
         dX, dY = ca.jacobian(X, tau), ca.jacobian(Y, tau)
         ddX, ddY = ca.jacobian(dX, tau), ca.jacobian(dY, tau)
@@ -79,7 +79,7 @@ class CurveFrame:
         return cls(fun, period)
 
     @classmethod
-    def lissajous(cls, tr) -> "CurveFrame":
+    def lissajous(cls, tr) -> CurveFrame:
         """The frame of a `singletrack.ocp.paths.LissajousTrajectory` (tau = its time parameter)."""
         tau = ca.SX.sym("tau")
         X = tr.center[0] + tr.a_x * ca.sin(tr.w_x * tau + tr.phase_x)
@@ -198,7 +198,7 @@ class SpatialInfo(ModelInfo):
     """
 
     base_model: Model | None = None
-    frame: "CurveFrame | None" = None
+    frame: CurveFrame | None = None
 
 
 def _spatial_info(spatial: Model) -> SpatialInfo:

@@ -10,7 +10,7 @@ from singletrack.errors import ConfigError
 from singletrack.models.gyro_bicycle import gyro_bicycle
 from singletrack.models.rider_bicycle import printed_f1, rider_bicycle
 from singletrack.models.stationary_bicycle import phi_b_max_static, stationary_bicycle
-from singletrack.mpc.balance import HSMCOptions, HierarchicalSMC, SlidingModeSteering
+from singletrack.mpc.balance import HierarchicalSMC, HSMCOptions, SlidingModeSteering
 from singletrack.mpc.ndob import DisturbanceObserver, NDOBOptions
 from singletrack.mpc.simulation import Disturbance, simulate
 

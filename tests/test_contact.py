@@ -8,14 +8,17 @@ import pytest
 
 from singletrack.errors import ConfigError
 from singletrack.models.contact.beam_spring import (
-    Algorithm1Options, algorithm1, beam_network, network_kkt, network_loads, solve_beam_spring)
+    Algorithm1Options,
+    algorithm1,
+    beam_network,
+    network_kkt,
+    network_loads,
+    solve_beam_spring,
+)
 from singletrack.models.contact.cg import grid_compliance, pk_cg_box
-from singletrack.models.contact.pressure import (
-    fourier_michell, normal_pressure, patch_geometry, patch_radii)
-from singletrack.models.contact.psecr import (
-    K_HAT_X, K_SE_X, calibrate, gamma, sigma_z)
-from singletrack.models.contact.stick_slip import (
-    ContactStatus, halfspace_compliance, solve_tangential)
+from singletrack.models.contact.pressure import fourier_michell, normal_pressure, patch_geometry, patch_radii
+from singletrack.models.contact.psecr import K_HAT_X, calibrate, gamma, sigma_z
+from singletrack.models.contact.stick_slip import ContactStatus, halfspace_compliance, solve_tangential
 
 FZ = 267.0
 MU = 0.7

@@ -13,7 +13,6 @@ from scipy.optimize import brentq, fsolve
 
 from singletrack.errors import ConfigError, ModelError
 from singletrack.models import tires
-from singletrack.models.core import IntegratorOptions
 from singletrack.models.ch2_motorcycle import (
     MotorcycleOptions,
     derive_equations,
@@ -21,6 +20,7 @@ from singletrack.models.ch2_motorcycle import (
     motorcycle_state,
     split_braking_traction,
 )
+from singletrack.models.core import IntegratorOptions
 from singletrack.models.params import load_params
 
 PARAMS = load_params("motorcycle")

@@ -12,8 +12,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from singletrack.models.lagrange import generalized_forces, multiplier_equations
 from singletrack.models.ch2_motorcycle import derive_equations
+from singletrack.models.lagrange import generalized_forces, multiplier_equations
 
 # Table 2.1 geometry; inertias set per test.
 GEOMETRY = dict(m=274.2, l_b=0.81, l=1.37, l_t=0.15, h_b=0.62, xi=np.deg2rad(26.1), g=9.81, C_d=0.18)
