@@ -26,11 +26,11 @@ from pathlib import Path
 import numpy as np
 
 from singletrack.analysis.io import save_json
-from singletrack.models.contact.beam_spring import (
-    Algorithm1Options, algorithm1, beam_network, network_kkt, solve_beam_spring)
-from singletrack.models.contact.cg import grid_compliance
+from singletrack.models.contact.algorithm1 import Algorithm1Options, algorithm1
+from singletrack.models.contact.beam_spring import beam_network, network_kkt, solve_beam_spring
+from singletrack.models.contact.halfspace import grid_compliance, halfspace_compliance
 from singletrack.models.contact.pressure import fourier_michell, normal_pressure, patch_radii, tilted_pressure
-from singletrack.models.contact.stick_slip import halfspace_compliance, solve_tangential
+from singletrack.models.contact.tangential import solve_tangential
 from singletrack.models.params import load_params
 
 FZ = 267.0
@@ -54,7 +54,7 @@ def best_of(fn, repeat=REPEAT):
     best, out = np.inf, None
     for _ in range(repeat):
         out = fn()
-        best = min(best, out.solve_time)
+        best = min(best, out.solve_time_s)
     return best, out
 
 
@@ -74,7 +74,6 @@ def main():
     out = {"load_average_start": list(os.getloadavg())}
     net = network()
     out["N"] = net.n
-    glim = net.mu * net.fz
 
     # 1. Algorithm 1
     res = {}
@@ -83,22 +82,22 @@ def main():
         opt = Algorithm1Options(dF=44.5 / 4, E_thresh=1e-11, **kw)
         r = algorithm1(net, TARGETS, options=opt)
         res[key] = r
-        out[f"alg1_{key}"] = dict(wall_time=r.wall_time, sweeps=r.sweeps.tolist(),
+        out[f"alg1_{key}"] = dict(wall_time=r.solve_time_s, sweeps=r.sweeps.tolist(),
                                   n_stick=r.stick.sum(1).tolist(),
                                   sumF_x=r.f.sum(1)[:, 0].tolist(),
                                   stick_centroid_x=[float(net.centers[s, 0].mean()) if s.any() else None
                                                     for s in r.stick])
-        print(f"Algorithm 1 ({key}): {r.wall_time:.2f} s, stick {r.stick.sum(1)}, sweeps {r.sweeps}")
+        print(f"Algorithm 1 ({key}): {r.solve_time_s:.2f} s, stick {r.stick.sum(1)}, sweeps {r.sweeps}")
 
     # 2. SOCP / QP on the same snapshots
     solve_beam_spring(net, [10.0, 0.0])  # warm-up (imports)
     rows = []
     a = res["linear"]
     for k, F in enumerate(TARGETS):
-        t_socp, s = best_of(lambda: solve_beam_spring(net, [F, 0.0]))
-        t_box, sq = best_of(lambda: solve_beam_spring(net, [F, 0.0], method="qp", cone="box"))
-        t_cl, scl = best_of(lambda: solve_beam_spring(net, [F, 0.0], solver="clarabel"))
-        t_cvx, sc = best_of(lambda: solve_beam_spring(net, [F, 0.0], solver="cvxpy", polish=False), 2)
+        t_socp, s = best_of(lambda F=F: solve_beam_spring(net, [F, 0.0]))
+        t_box, sq = best_of(lambda F=F: solve_beam_spring(net, [F, 0.0], method="qp", cone="box"))
+        t_cl, scl = best_of(lambda F=F: solve_beam_spring(net, [F, 0.0], solver="clarabel"))
+        t_cvx, sc = best_of(lambda F=F: solve_beam_spring(net, [F, 0.0], solver="cvxpy", polish=False), 2)
         kq = network_kkt(net, [F, 0.0], s.w, s.f, s.stick)
         ka = network_kkt(net, [F, 0.0], a.w[k], a.f[k], a.stick[k])
         fp = algorithm1(net, [F], options=Algorithm1Options(dF=F, E_thresh=1e-11), initial=(s.w, s.stick))
@@ -132,14 +131,14 @@ def main():
         rows.append(row)
         print({k_: v for k_, v in row.items() if not isinstance(v, dict)})
     out["qp"] = rows
-    per_snapshot_alg1 = res["linear"].wall_time / len(TARGETS)
+    per_snapshot_alg1 = res["linear"].solve_time_s / len(TARGETS)
     out["alg1_per_snapshot_s"] = per_snapshot_alg1
     out["speedup_socp_vs_alg1_per_snapshot"] = per_snapshot_alg1 / np.mean([r["socp_time"] for r in rows])
     out["speedup_osqp_box_vs_alg1_per_snapshot"] = per_snapshot_alg1 / np.mean([r["osqp_box_time"] for r in rows])
     out["speedup_clarabel_polish_vs_alg1_per_snapshot"] = per_snapshot_alg1 / np.mean(
         [r["clarabel_polish_time"] for r in rows])
     # the whole ramp of Algorithm 1 (it needs the intermediate steps) vs three independent solves
-    out["speedup_socp_vs_alg1_whole_ramp"] = res["linear"].wall_time / sum(r["socp_time"] for r in rows)
+    out["speedup_socp_vs_alg1_whole_ramp"] = res["linear"].solve_time_s / sum(r["socp_time"] for r in rows)
     print("speed-up per snapshot: SOCP", out["speedup_socp_vs_alg1_per_snapshot"],
           "OSQP box", out["speedup_osqp_box_vs_alg1_per_snapshot"])
 
@@ -147,7 +146,7 @@ def main():
     r = algorithm1(net, TARGETS, options=Algorithm1Options(dF=44.5, E_thresh=1e-11))
     out["alg1_coarse_ramp"] = dict(dF=44.5, n_stick=r.stick.sum(1).tolist(),
                                    n_differ_vs_fine_ramp=[int((r.stick[k] != a.stick[k]).sum()) for k in range(3)],
-                                   wall_time=r.wall_time)
+                                   wall_time=r.solve_time_s)
     print("Algorithm 1, dF = 44.5 N:", out["alg1_coarse_ramp"])
 
     last = []
@@ -161,8 +160,8 @@ def main():
     scale = []
     for c in (0.2e-2 * np.sqrt(591 / 2000), 0.2e-2 * np.sqrt(591 / 10000)):
         n2 = network(c)
-        t_s, s = best_of(lambda: solve_beam_spring(n2, [89.0, 0.0]), 2)
-        t_q, sq = best_of(lambda: solve_beam_spring(n2, [89.0, 0.0], method="qp", cone="box"), 2)
+        t_s, s = best_of(lambda n2=n2: solve_beam_spring(n2, [89.0, 0.0]), 2)
+        t_q, sq = best_of(lambda n2=n2: solve_beam_spring(n2, [89.0, 0.0], method="qp", cone="box"), 2)
         scale.append(dict(N=n2.n, socp_time=t_s, socp_iterations=s.iterations, socp_status=s.status.value,
                           socp_kkt_residual=s.kkt_residual,
                           n_stick=int(s.stick.sum()), osqp_box_time=t_q, osqp_status=sq.status.value))
@@ -186,14 +185,14 @@ def main():
         for ratio in (0.3, 0.7):
             Q = [ratio * mu * P, 0.0]
             delta = 3 * mu * P * (2 - nu) / (16 * G * a_r) * (1 - (1 - ratio) ** (2 / 3))
-            t_f, sf = best_of(lambda: solve_tangential(Cg, fz, mu, Q=Q, method="cg"))
+            t_f, sf = best_of(lambda Cg=Cg, fz=fz, Q=Q: solve_tangential(Cg, fz, mu, Q=Q, method="cg"))
             d = dict(cg_fft_time=t_f, cg_fft_iterations=sf.iterations, kkt=sf.kkt_residual,
                      c_over_a_err=float(np.sqrt(sf.stick.sum() * h * h / np.pi) / a_r / (1 - ratio) ** (1 / 3) - 1),
                      shift_err=float(sf.shift[0] / delta - 1), sumF_err=float(abs(sf.f[:, 0].sum() - Q[0])))
             if dense:
-                t_d, sd = best_of(lambda: solve_tangential(C, fz, mu, Q=Q, method="cg"), 3)
-                t_l, sl = best_of(lambda: solve_tangential(C, fz, mu, Q=Q, method="lcp"), 1)
-                t_q, sq = best_of(lambda: solve_tangential(C, fz, mu, Q=Q, method="qp"), 1)
+                t_d, sd = best_of(lambda C=C, fz=fz, Q=Q: solve_tangential(C, fz, mu, Q=Q, method="cg"), 3)
+                t_l, sl = best_of(lambda C=C, fz=fz, Q=Q: solve_tangential(C, fz, mu, Q=Q, method="lcp"), 1)
+                t_q, sq = best_of(lambda C=C, fz=fz, Q=Q: solve_tangential(C, fz, mu, Q=Q, method="qp"), 1)
                 d.update(cg_dense_time=t_d, lcp_time=t_l, osqp_time=t_q,
                          n_differ_cg_vs_lcp=int((sf.stick != sl.stick).sum()),
                          n_differ_osqp_vs_lcp=int((sq.stick != sl.stick).sum()),

@@ -7,15 +7,14 @@ import numpy as np
 import pytest
 
 from singletrack.errors import ConfigError
-from singletrack.models.contact.beam_spring import (
-    Algorithm1Options, algorithm1, beam_network, network_kkt, network_loads, solve_beam_spring)
-from singletrack.models.contact.cg import grid_compliance, pk_cg_box
-from singletrack.models.contact.pressure import (
-    fourier_michell, normal_pressure, patch_geometry, patch_radii)
-from singletrack.models.contact.psecr import (
-    K_HAT_X, K_SE_X, calibrate, gamma, sigma_z)
-from singletrack.models.contact.stick_slip import (
-    ContactStatus, halfspace_compliance, solve_tangential)
+from singletrack.models.contact.algorithm1 import Algorithm1Options, algorithm1
+from singletrack.models.contact.beam_spring import beam_network, network_kkt, network_loads, solve_beam_spring
+from singletrack.models.contact.cg import pk_cg_box
+from singletrack.models.contact.halfspace import grid_compliance, halfspace_compliance
+from singletrack.models.contact.pressure import fourier_michell, normal_pressure, patch_geometry, patch_radii
+from singletrack.models.contact.psecr import K_HAT_X, calibrate, gamma, sigma_z
+from singletrack.models.contact.tangential import solve_tangential
+from singletrack.status import SolveStatus as ContactStatus
 
 FZ = 267.0
 MU = 0.7

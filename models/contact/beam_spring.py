@@ -1,4 +1,4 @@
-"""Beam-spring network tire model of Sec. 4.3 and its Algorithm 1.
+"""Beam-spring network tire model of Sec. 4.3: geometry, stiffness, loads, and its solve.
 
 The contact patch is cut into N square beams (side c, height 2h) on a c x c grid
 inside the ellipse x^2/L_x^2 + y^2/L_y^2 <= 1.  Neighbouring beams (8-neighbour
@@ -16,11 +16,14 @@ Two loading interpretations of f_b (``bending``):
   ``f = clip(-k_b delta, +-mu fz)``.
 
 ``w`` is the tip displacement on the road (zero in stick), in m.
+:func:`solve_beam_spring` solves the network as the convex program of
+:func:`~singletrack.models.contact.network.solve_network`; :func:`network_kkt`
+checks any state against its KKT conditions.  The dissertation's iterative
+Algorithm 1 is in :mod:`~singletrack.models.contact.algorithm1`.
 """
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -28,17 +31,16 @@ import numpy as np
 import scipy.integrate as si
 import scipy.sparse as sp
 
-from singletrack.errors import ConfigError, ModelError
-from singletrack.models.contact.stick_slip import ContactStatus, NetworkSolution, solve_network
+from singletrack._validate import in_range, one_of, positive
+from singletrack.errors import ModelError
+from singletrack.models.contact.network import NetworkSolution, solve_network
 
 __all__ = [
     "BeamNetwork",
     "beam_network",
     "network_loads",
     "solve_beam_spring",
-    "Algorithm1Options",
-    "Algorithm1Result",
-    "algorithm1",
+    "tip_deflection",
     "boundary_integral",
     "NetworkKKT",
     "network_kkt",
@@ -168,10 +170,8 @@ def beam_network(
 
     p = params if params is not None else load_params("beam_spring")
     c, h = p.c, p.h
-    if not (Lx > 0 and Ly > 0):
-        raise ConfigError(f"Lx={Lx!r}, Ly={Ly!r}: patch radii must be > 0 (m)")
-    if Lx >= p.R_o:
-        raise ConfigError(f"Lx={Lx!r} m must be < R_o={p.R_o} m")
+    in_range("Lx", Lx, 0.0, p.R_o, unit="m", closed=(False, False))  # a patch inside the tread radius R_o
+    positive("Ly", Ly, unit="m")
     nx, ny = int(np.ceil(Lx / c)) + 1, int(np.ceil(Ly / c)) + 1
     I, J = np.meshgrid(np.arange(-nx, nx + 1), np.arange(-ny, ny + 1), indexing="ij")
     inside = (I * c / Lx) ** 2 + (J * c / Ly) ** 2 <= 1.0
@@ -245,8 +245,7 @@ def network_loads(net: BeamNetwork, Ff, bending_sign: Literal["printed", "restor
     ``sum f_dP = F_dP = -F_f - F_b`` (4.14) holds exactly.
     """
     Ff = np.asarray(Ff, float).reshape(2)
-    if bending_sign not in ("printed", "restoring"):
-        raise ConfigError(f"bending_sign={bending_sign!r}: accepted 'printed', 'restoring'")
+    one_of("bending_sign", bending_sign, ("printed", "restoring"))
     delta = tip_deflection(net, Ff)
     f_b = net.k_b * delta * (1.0 if bending_sign == "printed" else -1.0)
     F_dP = -Ff - f_b.sum(axis=0)
@@ -282,256 +281,10 @@ def solve_beam_spring(
     qpsolvers (OSQP) on the polygonal law.
     """
     f_b, f_dP, delta = network_loads(net, Ff, bending_sign)
-    g = f_b + f_dP if bending == "load" else f_b + f_dP  # spring: f_b is k_b x base offset
-    if bending not in ("load", "spring"):
-        raise ConfigError(f"bending={bending!r}: accepted 'load', 'spring'")
+    g = f_b + f_dP  # "spring": f_b is k_b x the base offset, the same load with k_b added to K
+    one_of("bending", bending, ("load", "spring"))
     return solve_network(net.stiffness(bending, k_e=k_e), g, net.fz, net.mu, method=method, cone=cone,
                          solver=solver, n_facets=n_facets, tol=tol, polish=polish)
-
-
-@dataclass(frozen=True)
-class Algorithm1Options:
-    """Options of Algorithm 1.
-
-    Attributes
-    ----------
-    dF : float
-        Load increment |Delta F_f| of line 3, N.
-    eta : float
-        Updating factor of line 19, in (0, 1). 0.5 is a plain Gauss-Seidel step
-        (the diagonal stiffness of an interior beam is 4 k_e = 8 E h).
-    E_thresh : float
-        Stopping threshold on max ||Delta u|| of line 7, m.
-    springs : {"nonlinear", "linear"}
-        (4.11) as printed, or its small-displacement (axial) linearisation.
-    max_sweeps : int
-        Guard on the inner loop of lines 7-23.
-    flow : {"printed", "aligned"}
-        ``"printed"``: lines 12-19 as printed (a beam flagged A(i) = 0 never
-        re-sticks; line 19 moves it along r until |r| = mu f_z, whatever the
-        direction of its accumulated slip).  ``"aligned"`` (a diagnostic variant,
-        not the dissertation's): the maximum-dissipation slip rule, i.e. the block
-        update w_i <- shrink(w_i + r/k_i, mu f_z,i/k_i) with k_i the largest
-        eigenvalue of beam i's 2x2 stiffness block and A(i) = [w_i = 0] re-evaluated
-        every visit.  That is projected block Gauss-Seidel on the convex problem of
-        :func:`~singletrack.models.contact.stick_slip.solve_network`, so it
-        converges to the same (unique) forces and stick set.  At eta = 0.5 the two
-        differ only in the friction direction: r/|r| (printed) vs the trial slip.
-    """
-
-    dF: float = 1.0
-    eta: float = 0.5
-    E_thresh: float = 1e-10
-    springs: Literal["nonlinear", "linear"] = "linear"
-    max_sweeps: int = 200000
-    flow: Literal["printed", "aligned"] = "printed"
-
-    def __post_init__(self):
-        if not (0 < self.eta < 1):
-            raise ConfigError(f"eta={self.eta!r}: accepted 0 < eta < 1")
-        if not (self.dF > 0):
-            raise ConfigError(f"dF={self.dF!r}: accepted dF > 0 (N)")
-        if not (self.E_thresh > 0):
-            raise ConfigError(f"E_thresh={self.E_thresh!r}: accepted > 0 (m)")
-        if self.springs not in ("nonlinear", "linear"):
-            raise ConfigError(f"springs={self.springs!r}: accepted 'nonlinear', 'linear'")
-        if self.flow not in ("printed", "aligned"):
-            raise ConfigError(f"flow={self.flow!r}: accepted 'printed', 'aligned'")
-
-
-@dataclass(frozen=True)
-class Algorithm1Result:
-    """Snapshots of Algorithm 1 at the requested total forces.
-
-    Attributes
-    ----------
-    Ff : ndarray, shape (K, 2)
-        Total friction force of each snapshot, N.
-    w : ndarray, shape (K, N, 2)
-        Tip displacement u - u_0, m.
-    f : ndarray, shape (K, N, 2)
-        Friction force f_f, N (sign of (4.9): f_f = -(f_e + f_b + s f_dP)).
-    stick : ndarray of bool, shape (K, N)
-        A(i) = 1.
-    sweeps : ndarray of int, shape (K,)
-        Inner sweeps (lines 7-23) spent up to each snapshot.
-    status : list of ContactStatus
-    wall_time : float
-    """
-
-    Ff: np.ndarray
-    w: np.ndarray
-    f: np.ndarray
-    stick: np.ndarray
-    sweeps: np.ndarray
-    status: list
-    wall_time: float
-
-
-def algorithm1(net: BeamNetwork, targets, direction=(1.0, 0.0), options: Algorithm1Options | None = None,
-               initial=None) -> Algorithm1Result:
-    """Algorithm 1 of Sec. 4.3.3, the reference iterative method.
-
-    The total force is ramped along ``direction`` in steps ``options.dF`` and the
-    state is recorded when it reaches each |F_f| in ``targets`` (N, ascending; the
-    last step is shortened to land exactly on a target).
-
-    Faithful to the printed algorithm except where it is inconsistent (see the
-    module ERRATA): line 19 is taken with the sign of (4.9),
-    f_f = -mu f_z r/||r||, r = f_e + f_b + s f_dP (the printed +sign would break
-    sum f_f = F_f); "go to Line 9" on line 16 continues the sweep with the next
-    beam.  Spring forces are cached and updated when a beam moves, which gives
-    the same sequence of states as recomputing them (line 10).
-
-    ``initial=(w, stick)`` (shapes (N, 2) m and (N,) bool) starts the iteration from
-    a given tip displacement and A instead of line 1's w = 0, A = 1; with
-    ``dF >= targets[0]`` the first load step lands on the target, so the run tests
-    whether that state is a fixed point of lines 7-23 (one sweep, A unchanged).
-    """
-    opt = options if options is not None else Algorithm1Options()
-    t0 = time.perf_counter()
-    targets = np.sort(np.atleast_1d(np.asarray(targets, float)))
-    if np.any(targets <= 0):
-        raise ConfigError("targets must be > 0 (N)")
-    dvec = np.asarray(direction, float)
-    dvec = dvec / np.linalg.norm(dvec)
-    n = net.n
-    ke = net.k_e
-    nbr = [[] for _ in range(n)]
-    for (i, j), L0 in zip(net.edges, net.rest):
-        nbr[i].append((j, L0))
-        nbr[j].append((i, L0))
-    X0 = net.centers.copy()
-    U = X0.copy()  # current positions u^i
-    glim = net.mu * net.fz
-    A = np.ones(n, bool)
-    if initial is not None:
-        w_init, a_init = initial
-        w_init = np.asarray(w_init, float)
-        a_init = np.asarray(a_init, bool)
-        if w_init.shape != (n, 2) or a_init.shape != (n,):
-            raise ModelError(f"initial=(w, stick) needs shapes ({n}, 2) and ({n},)")
-        U = X0 + w_init
-        A = a_init.copy()
-    boundary = net.boundary
-    lin = opt.springs == "linear"
-    E_dir = {}
-    for i in range(n):
-        for j, L0 in nbr[i]:
-            d0 = X0[j] - X0[i]
-            E_dir[(i, j)] = d0 / L0
-
-    def fe_of(i):
-        acc0 = 0.0
-        acc1 = 0.0
-        ui0, ui1 = U[i, 0], U[i, 1]
-        for j, L0 in nbr[i]:
-            d0 = U[j, 0] - ui0
-            d1 = U[j, 1] - ui1
-            if lin:
-                e = E_dir[(i, j)]
-                w0 = d0 - (X0[j, 0] - X0[i, 0])
-                w1 = d1 - (X0[j, 1] - X0[i, 1])
-                pr = e[0] * w0 + e[1] * w1
-                acc0 += pr * e[0]
-                acc1 += pr * e[1]
-            else:
-                L = (d0 * d0 + d1 * d1) ** 0.5
-                s = 1.0 - L0 / L
-                acc0 += d0 * s
-                acc1 += d1 * s
-        return ke * acc0, ke * acc1
-
-    out_w, out_f, out_A, out_sw, out_status, out_F = [], [], [], [], [], []
-    F = 0.0
-    sweeps = 0
-    k_target = 0
-    f_f = np.zeros((n, 2))
-    step_gain = opt.eta / (4.0 * net.E * net.h)
-    aligned = opt.flow == "aligned"
-    if aligned:
-        Kd = net.stiffness()
-        dxx, dyy = Kd.diagonal()[:n], Kd.diagonal()[n:]
-        dxy = np.asarray(Kd[np.arange(n), np.arange(n) + n]).reshape(-1)
-        kbar = 0.5 * (dxx + dyy) + np.sqrt(0.25 * (dxx - dyy) ** 2 + dxy ** 2)
-    while k_target < len(targets):
-        F = min(F + opt.dF, targets[k_target])  # line 3
-        if A.sum() == 0:
-            break
-        f_b, f_dP, _ = network_loads(net, F * dvec)  # lines 4-5
-        load = f_b + f_dP
-        err = 1.0
-        while err > opt.E_thresh:  # line 7
-            err = 0.0
-            sweeps += 1
-            if sweeps > opt.max_sweeps:
-                break
-            for i in range(n):  # line 9
-                fe0, fe1 = fe_of(i)  # line 10
-                r0 = fe0 + load[i, 0]
-                r1 = fe1 + load[i, 1]
-                rn = (r0 * r0 + r1 * r1) ** 0.5
-                if aligned:
-                    # w_i <- shrink(w_i + r/k, glim/k): block prox step (maximum dissipation)
-                    v0 = U[i, 0] - X0[i, 0] + r0 / kbar[i]
-                    v1 = U[i, 1] - X0[i, 1] + r1 / kbar[i]
-                    vn = (v0 * v0 + v1 * v1) ** 0.5
-                    sc = max(0.0, 1.0 - glim[i] / (kbar[i] * vn)) if vn > 0 else 0.0
-                    du0 = X0[i, 0] + sc * v0 - U[i, 0]
-                    du1 = X0[i, 1] + sc * v1 - U[i, 1]
-                    U[i, 0] += du0
-                    U[i, 1] += du1
-                    A[i] = sc == 0.0
-                    # friction after the move (exact for linear springs and an isotropic block)
-                    f_f[i, 0] = -(r0 - kbar[i] * du0)
-                    f_f[i, 1] = -(r1 - kbar[i] * du1)
-                    err = max(err, (du0 * du0 + du1 * du1) ** 0.5)
-                    continue
-                if A[i]:
-                    if rn < glim[i]:  # line 13
-                        f_f[i, 0], f_f[i, 1] = -r0, -r1  # line 14
-                        continue
-                    A[i] = False  # line 16
-                    continue
-                # line 19, with the sign of (4.9)
-                sc = glim[i] / rn if rn > 0 else 0.0
-                f_f[i, 0], f_f[i, 1] = -sc * r0, -sc * r1
-                du0 = step_gain * (r0 - sc * r0)
-                du1 = step_gain * (r1 - sc * r1)
-                U[i, 0] += du0
-                U[i, 1] += du1
-                err = max(err, (du0 * du0 + du1 * du1) ** 0.5)
-            if A.sum() == 0 and not aligned:
-                break
-        if aligned:
-            for i in range(n):  # equilibrium friction (4.9) of the converged state
-                fe0, fe1 = fe_of(i)
-                f_f[i, 0], f_f[i, 1] = -(fe0 + load[i, 0]), -(fe1 + load[i, 1])
-        if sweeps > opt.max_sweeps:
-            status = ContactStatus.MAX_ITER
-        elif A.sum() == 0:
-            status = ContactStatus.FULL_SLIP
-        else:
-            status = ContactStatus.OPTIMAL
-        if F >= targets[k_target] - 1e-12:
-            out_F.append(F * dvec)
-            out_w.append(U - X0)
-            out_f.append(f_f.copy())
-            out_A.append(A.copy())
-            out_sw.append(sweeps)
-            out_status.append(status)
-            k_target += 1
-        if status is not ContactStatus.OPTIMAL:
-            while k_target < len(targets):
-                out_F.append(targets[k_target] * dvec)
-                out_w.append(U - X0)
-                out_f.append(f_f.copy())
-                out_A.append(A.copy())
-                out_sw.append(sweeps)
-                out_status.append(status)
-                k_target += 1
-    return Algorithm1Result(np.array(out_F), np.array(out_w), np.array(out_f), np.array(out_A),
-                            np.array(out_sw), out_status, time.perf_counter() - t0)
 
 
 @dataclass(frozen=True)

@@ -1,14 +1,6 @@
-"""Fast tangential contact: FFT compliance on regular grids and a projected
-conjugate-gradient solver of the box-friction problem.
+"""Projected conjugate gradients for the box-friction tangential problem.
 
-**Compliance.** On a regular grid of equal rectangles (side ``2a x 2b``) the
-Boussinesq-Cerruti influence coefficient of cell j on cell i depends only on the
-offset ``(x_i - x_j, y_i - y_j)``: the compliance is block-Toeplitz.
-:class:`GridCompliance` stores the kernel on the ``(2 n_x - 1) x (2 n_y - 1)``
-offsets and applies ``u = C f`` by a zero-padded FFT convolution in
-O(n log n) time and O(n) memory, never forming the N x N matrix.
-
-**Solver.** :func:`pk_cg_box` solves the convex QP (Kalker's minimum complementary
+:func:`pk_cg_box` solves the convex QP (Kalker's minimum complementary
 energy, box friction set)::
 
     min_f 1/2 f^T C f - s^T (sum_g f)     s.t. |f_i| <= g_i                (shift s given)
@@ -24,173 +16,31 @@ piecewise-linear 1-D root found by sorting breakpoints), so slip cells sit
 recursion restarts whenever the free set changes.  Convergence is declared on
 the KKT conditions themselves: stick cells ``|u_i - s| <= tol |s|_max``, slip
 cells with ``(s - u_i) f_i >= 0`` (slip along the friction force).
+
+The compliance is any SPD operator given as a matrix-vector product, e.g. the
+FFT operator :class:`~singletrack.models.contact.halfspace.GridCompliance`.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from singletrack.errors import ConfigError, ModelError
+from singletrack.status import SolveStatus
 
-__all__ = ["cerruti_rectangle", "GridCompliance", "grid_compliance", "pk_cg_box", "PKResult"]
-
-
-def _xlog(x, y):
-    """x ln(y + sqrt(x^2 + y^2)), with the limit 0 at x = 0, stable for y << 0 (asinh form)."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ax = np.abs(x)
-        safe = np.where(ax > 0, ax, 1.0)
-        return np.where(ax > 0, x * (np.arcsinh(y / safe) + np.log(safe)), 0.0)
+__all__ = ["pk_cg_box", "PKResult"]
 
 
-def cerruti_rectangle(dx, dy, a, b, G: float, nu: float):
-    """x-displacement at offset (dx, dy) from the centre of a ``2a x 2b`` rectangle
-    carrying a unit x-force spread uniformly over it, m/N.
+_TINY = 1e-300
+"""Floor of the force and displacement scales (avoids 0/0 for an unloaded problem)."""
 
-    Cerruti's point-force solution at z = 0 (Johnson, Contact Mechanics, 1985,
-    eq. 3.86a), ``u_x = Q/(4 pi G) [2(1 - nu)/r + 2 nu x^2/r^3]``, integrated in
-    closed form over the rectangle (Love 1929 type primitives
-    ``d2/dxdy [x ln(y+r) + y ln(x+r)] = 1/r`` and ``d2/dxdy [y ln(x+r)] = x^2/r^3``).
-
-    Parameters
-    ----------
-    dx, dy : array_like
-        Offsets of the field point from the rectangle centre, m (broadcast).
-    a, b : array_like
-        Half sides along x and y, m (broadcast).
-    G : float
-        Shear modulus, Pa.
-    nu : float
-        Poisson's ratio.
-    """
-    def I1(x, y):
-        return _xlog(x, y) + _xlog(y, x)
-
-    def I2(x, y):
-        return _xlog(y, x)
-
-    def rect(F):
-        return F(dx + a, dy + b) - F(dx - a, dy + b) - F(dx + a, dy - b) + F(dx - a, dy - b)
-
-    area = 4.0 * a * b
-    return (2.0 * (1.0 - nu) * rect(I1) / area + 2.0 * nu * rect(I2) / area) / (4.0 * np.pi * G)
-
-
-@dataclass(frozen=True)
-class GridCompliance:
-    """Compliance ``C`` (N x N, m/N) of cells on a regular grid, applied by FFT.
-
-    Behaves like the dense matrix of :func:`~singletrack.models.contact.stick_slip.halfspace_compliance`
-    for ``C @ f`` (f of shape (N,) or (N, k)); ``toarray()`` forms it explicitly.
-
-    Attributes
-    ----------
-    index : ndarray of int, shape (N, 2)
-        Grid indices (i_x, i_y) of the cells, 0-based.
-    grid_shape : tuple of int
-        (n_x, n_y) of the bounding grid.
-    kernel : ndarray, shape (2 n_x - 1, 2 n_y - 1)
-        Influence coefficient at offset (d_x, d_y), stored at [d_x + n_x - 1, d_y + n_y - 1], m/N.
-    kernel_hat : ndarray, complex
-        rfft2 of the wrapped kernel on the (2 n_x, 2 n_y) padded grid.
-    """
-
-    index: np.ndarray
-    grid_shape: tuple
-    kernel: np.ndarray
-    kernel_hat: np.ndarray
-
-    @property
-    def n(self) -> int:
-        return len(self.index)
-
-    @property
-    def shape(self) -> tuple:
-        return (self.n, self.n)
-
-    def diagonal(self) -> np.ndarray:
-        nx, ny = self.grid_shape
-        return np.full(self.n, self.kernel[nx - 1, ny - 1])
-
-    def matvec(self, f) -> np.ndarray:
-        """u = C f for f of shape (N,), m."""
-        nx, ny = self.grid_shape
-        grid = np.zeros((nx, ny))
-        grid[self.index[:, 0], self.index[:, 1]] = f
-        px, py = 2 * nx, 2 * ny
-        u = np.fft.irfft2(np.fft.rfft2(grid, s=(px, py)) * self.kernel_hat, s=(px, py))
-        return u[self.index[:, 0], self.index[:, 1]]
-
-    def __matmul__(self, f):
-        f = np.asarray(f, dtype=float)
-        if f.shape[0] != self.n:
-            raise ModelError(f"operand has {f.shape[0]} rows; the compliance has {self.n} cells")
-        if f.ndim == 1:
-            return self.matvec(f)
-        return np.column_stack([self.matvec(f[:, k]) for k in range(f.shape[1])])
-
-    def toarray(self) -> np.ndarray:
-        """The dense N x N matrix, m/N (for checks and dense methods)."""
-        nx, ny = self.grid_shape
-        d = self.index[:, None, :] - self.index[None, :, :]
-        return self.kernel[d[..., 0] + nx - 1, d[..., 1] + ny - 1]
-
-
-def grid_compliance(centers, spacing, G: float, nu: float, direction: str = "x",
-                    rtol: float = 1e-9) -> GridCompliance:
-    """FFT half-space compliance for cells on a regular grid.
-
-    Parameters
-    ----------
-    centers : array, shape (N, 2)
-        Cell centres, m; must lie on a grid ``origin + (i h_x, j h_y)``.
-    spacing : float or (2,)
-        Grid steps (h_x, h_y), m; the cells are the full ``h_x x h_y`` rectangles.
-    G, nu : float
-        Shear modulus (Pa) and Poisson's ratio.
-    direction : {"x", "y"}
-        Which in-plane displacement/force pair (the y kernel swaps the roles of x and y).
-    rtol : float
-        Tolerance (relative to the step) of the on-grid check.
-
-    Raises
-    ------
-    ModelError
-        If the centres are not on the grid.
-    """
-    c = np.asarray(centers, dtype=float)
-    if c.ndim != 2 or c.shape[1] != 2 or len(c) == 0:
-        raise ModelError(f"centers has shape {c.shape}; expected (N, 2), N >= 1")
-    h = np.broadcast_to(np.asarray(spacing, dtype=float), (2,)).copy()
-    if np.any(h <= 0):
-        raise ModelError(f"spacing={spacing!r}: grid steps must be > 0 (m)")
-    if not (G > 0):
-        raise ConfigError(f"G={G!r}: shear modulus must be > 0")
-    if not (0.0 <= nu <= 0.5):
-        raise ConfigError(f"nu={nu!r}: Poisson's ratio must be in [0, 0.5]")
-    if direction not in ("x", "y"):
-        raise ConfigError(f"direction={direction!r}: accepted 'x', 'y'")
-    q = (c - c.min(axis=0)) / h
-    idx = np.rint(q).astype(int)
-    if np.abs(q - idx).max() > rtol * max(1.0, q.max()):
-        raise ModelError("centers are not on a regular grid with the given spacing")
-    if len(np.unique(idx, axis=0)) != len(idx):
-        raise ModelError("two cells share a grid position")
-    nx, ny = idx.max(axis=0) + 1
-    DX, DY = np.meshgrid(np.arange(-(nx - 1), nx) * h[0], np.arange(-(ny - 1), ny) * h[1], indexing="ij")
-    if direction == "x":
-        ker = cerruti_rectangle(DX, DY, h[0] / 2, h[1] / 2, G, nu)
-    else:
-        ker = cerruti_rectangle(DY, DX, h[1] / 2, h[0] / 2, G, nu)
-    px, py = 2 * nx, 2 * ny
-    wrapped = np.zeros((px, py))
-    ix = np.arange(-(nx - 1), nx) % px
-    iy = np.arange(-(ny - 1), ny) % py
-    wrapped[np.ix_(ix, iy)] = ker
-    return GridCompliance(index=idx, grid_shape=(int(nx), int(ny)), kernel=ker,
-                          kernel_hat=np.fft.rfft2(wrapped))
+PROJECTION_RTOL = 1e-13
+"""A projection that moved no force by more than this times max g_i only spread a
+rounding residual: the recursive update ``u -= tau C t`` is kept (one compliance
+product per step) and u is recomputed exactly before the KKT test can accept."""
 
 
 @dataclass(frozen=True)
@@ -208,9 +58,14 @@ class PKResult:
     stick : ndarray of bool, shape (M,)
         Strictly inside the bound (slip cells sit exactly on it).
     iterations : int
-    converged : bool
+    status : SolveStatus
+        OPTIMAL (KKT conditions hold to ``tol``), MAX_ITERATIONS, or SOLVER_ERROR
+        (CG breakdown: ``t'Ct <= 0`` on the free set, a compliance not positive definite).
     kkt_residual : float
         max over cells of the KKT violation divided by max |s|, |u| (dimensionless).
+    message : str
+    solve_time_s : float
+        Wall time, s.
     """
 
     f: np.ndarray
@@ -218,8 +73,20 @@ class PKResult:
     u: np.ndarray
     stick: np.ndarray
     iterations: int
-    converged: bool
+    status: SolveStatus
     kkt_residual: float
+    message: str = ""
+    solve_time_s: float = float("nan")
+
+    @property
+    def success(self) -> bool:
+        """``status.success``."""
+        return self.status.success
+
+    @property
+    def converged(self) -> bool:
+        """True when the KKT conditions hold to the tolerance (status OPTIMAL)."""
+        return self.status is SolveStatus.OPTIMAL
 
 
 def _project_sum(z, lo, hi, target):
@@ -282,6 +149,7 @@ def pk_cg_box(matvec, g, groups=None, Q=None, shift=None, tol: float = 1e-10, ma
     -------
     PKResult
     """
+    t0 = time.perf_counter()
     g = np.asarray(g, dtype=float).reshape(-1)
     m = len(g)
     grp = np.zeros(m, int) if groups is None else np.asarray(groups, int).reshape(-1)
@@ -324,7 +192,7 @@ def pk_cg_box(matvec, g, groups=None, Q=None, shift=None, tol: float = 1e-10, ma
         f = project(np.asarray(f0, float).reshape(-1), np.ones(m, bool))
     u = matvec(f)
     fresh = True
-    gmax = max(g.max(), 1e-300)
+    gmax = max(g.max(), _TINY)
     t = np.zeros(m)
     G_old = 1.0
     F_old = None
@@ -340,12 +208,13 @@ def pk_cg_box(matvec, g, groups=None, Q=None, shift=None, tol: float = 1e-10, ma
         r = u - s[grp]  # gradient of the Lagrangian
         up, dn = f >= hi, f <= lo
         enter = (up & (r > 0)) | (dn & (r < 0))
-        scale = max(np.abs(s).max(), np.abs(u).max(), 1e-300)
+        scale = max(np.abs(s).max(), np.abs(u).max(), _TINY)
         kkt = max(np.abs(r[inner]).max() if inner.any() else 0.0,
                   np.abs(r[enter]).max() if enter.any() else 0.0) / scale
         if kkt <= tol:
             if fresh:
-                return PKResult(f, s.copy(), u, inner, it, True, float(kkt))
+                return PKResult(f, s.copy(), u, inner, it, SolveStatus.OPTIMAL, float(kkt),
+                                f"KKT conditions hold to {tol:g}", time.perf_counter() - t0)
             u = matvec(f)  # remove the drift of the recursive update, then re-test
             fresh = True
             continue
@@ -364,14 +233,16 @@ def pk_cg_box(matvec, g, groups=None, Q=None, shift=None, tol: float = 1e-10, ma
         q = matvec(t)
         tq = float(t @ q)
         if not (tq > 0):
-            break
+            return PKResult(f, s.copy(), u, (f > lo) & (f < hi), it, SolveStatus.SOLVER_ERROR, float(kkt),
+                            f"CG breakdown: t'Ct = {tq!r} <= 0 (compliance not positive definite)",
+                            time.perf_counter() - t0)
         tau = float(rF @ t) / tq
         z = f - tau * t
         f_new = project(z, F)
         # one matvec per step when the projection did not move anything (it only
         # spreads a rounding residual then); u is recomputed exactly before the
         # KKT test can accept
-        if np.abs(f_new - z).max() <= 1e-13 * gmax:
+        if np.abs(f_new - z).max() <= PROJECTION_RTOL * gmax:
             u = u - tau * q
             fresh = False
         else:
@@ -380,4 +251,5 @@ def pk_cg_box(matvec, g, groups=None, Q=None, shift=None, tol: float = 1e-10, ma
         f = f_new
         G_old = G_new
         F_old = F
-    return PKResult(f, s.copy(), u, (f > lo) & (f < hi), it, False, float(kkt))
+    return PKResult(f, s.copy(), u, (f > lo) & (f < hi), it, SolveStatus.MAX_ITERATIONS, float(kkt),
+                    f"max_iter = {max_iter} reached (KKT residual {kkt:.3g} > {tol:g})", time.perf_counter() - t0)

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import eval_legendre
 
+from singletrack._validate import in_range, positive
 from singletrack.errors import ConfigError
 
 __all__ = [
@@ -60,8 +61,8 @@ DEFAULT_PATCH = _default_coeffs()
 
 def patch_radii(P_air: float, F_z: float, coeffs: PatchCoefficients = DEFAULT_PATCH) -> tuple[float, float]:
     """(L_x, L_y) of (4.1), m.  P_air in Pa, F_z in N."""
-    if not (P_air > 0 and F_z > 0):
-        raise ConfigError(f"P_air={P_air!r}, F_z={F_z!r}: both must be > 0 (Pa, N)")
+    positive("P_air", P_air, unit="Pa")
+    positive("F_z", F_z, unit="N")
     out = []
     for a, b in ((coeffs.ax, coeffs.bx), (coeffs.ay, coeffs.by)):
         ai = np.exp(a[0] * P_air ** 2 + a[1] * P_air + a[2])
@@ -72,8 +73,8 @@ def patch_radii(P_air: float, F_z: float, coeffs: PatchCoefficients = DEFAULT_PA
 
 def patch_geometry(Lx: float, Ly: float, R_o: float) -> tuple[float, float]:
     """H = sqrt(R_o^2 - L_x^2) and R_c = ((R_o - H)^2 + L_y^2)/(2 (R_o - H)) of Sec. 4.2.1, m."""
-    if not (0 < Lx < R_o and Ly > 0):
-        raise ConfigError(f"Lx={Lx!r}, Ly={Ly!r}: need 0 < Lx < R_o={R_o} and Ly > 0 (m)")
+    in_range("Lx", Lx, 0.0, R_o, unit="m", closed=(False, False))
+    positive("Ly", Ly, unit="m")
     H = float(np.sqrt(R_o ** 2 - Lx ** 2))
     d = R_o - H
     return H, float((d * d + Ly * Ly) / (2 * d))
@@ -180,15 +181,14 @@ def fourier_michell(Lx: float, R_o: float, h: float | None = None, rho: float | 
     """
     if rho is None:
         if h is None:
-            raise ConfigError("give h (m) or rho = R_i/R_o")
+            raise ConfigError("h = None, rho = None; accepted: h (half layer thickness, m) or rho = R_i/R_o")
         rho = (R_o - 2 * h) / R_o
-    if not (0 < rho < 1):
-        raise ConfigError(f"rho={rho!r}: accepted 0 < rho < 1")
-    if not (0 < Lx < R_o):
-        raise ConfigError(f"Lx={Lx!r}: accepted 0 < Lx < R_o={R_o}")
+    in_range("rho", rho, 0.0, 1.0, closed=(False, False))
+    in_range("Lx", Lx, 0.0, R_o, unit="m", closed=(False, False))
     theta_c = np.pi * np.arcsin(Lx / R_o) / theta_0
     if theta_c >= np.pi:
-        raise ConfigError(f"contact angle {theta_c!r} (normalised) >= pi: Lx too large for theta_0")
+        raise ConfigError(f"Lx = {Lx!r} m with theta_0 = {theta_0!r}: normalised contact angle "
+                          f"pi asin(Lx/R_o)/theta_0 = {theta_c!r}; accepted: < pi (Lx too large for theta_0)")
     xg, wg = np.polynomial.legendre.leggauss(int(n_nodes))
     nodes = 0.5 * theta_c * (xg + 1)
     weights = 0.5 * theta_c * wg
@@ -244,10 +244,8 @@ def tilted_pressure(pressure, Lx: float, kappa: float):
     -------
     callable (x, y) -> Pa
     """
-    if not (Lx > 0):
-        raise ConfigError(f"Lx={Lx!r}: patch half length must be > 0 (m)")
-    if not (abs(kappa) < 1):
-        raise ConfigError(f"kappa={kappa!r}: accepted |kappa| < 1 (P_n must stay > 0)")
+    positive("Lx", Lx, unit="m")
+    in_range("kappa", kappa, -1.0, 1.0, closed=(False, False))  # P_n must stay > 0
 
     def pn(x, y):
         return pressure(x, y) * (1.0 + kappa * np.asarray(x, dtype=float) / Lx)

@@ -23,7 +23,7 @@ def sigma_z(z, P_n, P_air, h):
     """Normal stress through the layer (4.22), Pa; z in [-h, h] (m), z = h at the road."""
     z = np.asarray(z, float)
     if np.any(np.abs(z) > h * (1 + 1e-12)):
-        raise ConfigError(f"z must lie in [-h, h] = [{-h}, {h}] m")
+        raise ConfigError(f"z = {z!r} m; accepted: in [-h, h] = [{-h}, {h}] m")
     return (P_n - P_air) * (z ** 3 / (4 * h ** 3) - 3 * z / (4 * h)) - (P_n + P_air) / 2
 
 
