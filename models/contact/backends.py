@@ -25,7 +25,14 @@ from types import MappingProxyType
 from singletrack._validate import instance_of, one_of
 from singletrack.errors import ConfigError
 
-__all__ = ["Backend", "BackendRegistry", "merge_options", "solve_qp", "OSQP_MAX_ITER"]
+__all__ = ["Backend", "BackendRegistry", "merge_options", "solve_qp", "DEFAULT_TOL", "OSQP_MAX_ITER"]
+
+DEFAULT_TOL = 1e-10
+"""Default solver tolerance of the contact solves: OSQP's eps_abs/eps_rel, Clarabel's
+gap and feasibility tolerances, the CG KKT test (relative to the displacement scale)
+and the PGS step (relative to max mu fz_i).  At 1e-10 the stick sets of the
+Cattaneo-Mindlin benchmark agree cell for cell between independent methods (CG and
+the active-set LCP)."""
 
 OSQP_MAX_ITER = 200_000
 """OSQP iteration cap of :func:`solve_qp`.  OSQP (ADMM) needs many iterations to

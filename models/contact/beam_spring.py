@@ -33,6 +33,7 @@ import scipy.sparse as sp
 
 from singletrack._validate import in_range, one_of, positive
 from singletrack.errors import ModelError
+from singletrack.models.contact.backends import DEFAULT_TOL
 from singletrack.models.contact.network import NetworkSolution, solve_network
 
 __all__ = [
@@ -266,7 +267,7 @@ def solve_beam_spring(
     cone: Literal["box", "pyramid", "disc"] = "disc",
     n_facets: int = 16,
     solver: str = "osqp",
-    tol: float = 1e-10,
+    tol: float = DEFAULT_TOL,
     k_e: float | None = None,
     bending_sign: Literal["printed", "restoring"] = "printed",
     polish: bool = True,

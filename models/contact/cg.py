@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from singletrack.errors import ConfigError, ModelError
+from singletrack.models.contact.backends import DEFAULT_TOL
 from singletrack.status import SolveStatus
 
 __all__ = ["pk_cg_box", "PKResult"]
@@ -121,7 +122,7 @@ def _project_sum(z, lo, hi, target):
     return f
 
 
-def pk_cg_box(matvec, g, groups=None, Q=None, shift=None, tol: float = 1e-10, max_iter: int = 2000,
+def pk_cg_box(matvec, g, groups=None, Q=None, shift=None, tol: float = DEFAULT_TOL, max_iter: int = 2000,
               f0=None) -> PKResult:
     """Projected CG (Polonsky-Keer type) for the box-friction tangential QP.
 

@@ -33,7 +33,7 @@ import scipy.sparse as sp
 
 from singletrack._validate import instance_of, integer, one_of, positive
 from singletrack.errors import ConfigError, ModelError
-from singletrack.models.contact.backends import Backend, BackendRegistry, merge_options, solve_qp
+from singletrack.models.contact.backends import DEFAULT_TOL, Backend, BackendRegistry, merge_options, solve_qp
 from singletrack.models.contact.friction_sets import (
     CONES,
     FULL_SLIP_RTOL,
@@ -94,7 +94,7 @@ class NetworkOptions:
     n_facets : int
         Sides of the pyramid, >= 3.
     tol : float
-        Solver tolerance (OSQP eps, Clarabel gaps).
+        Solver tolerance (OSQP eps, Clarabel gaps; `~singletrack.models.contact.backends.DEFAULT_TOL`).
     slip_tol : float, optional
         A beam is stuck when ``||w_i|| <= slip_tol`` (m); default `SLIP_RTOL` x the
         largest slip, or `SLIP_ATOL`.  Not used by a certified solution.
@@ -111,7 +111,7 @@ class NetworkOptions:
     cone: Cone = "box"
     solver: str = "osqp"
     n_facets: int = 8
-    tol: float = 1e-10
+    tol: float = DEFAULT_TOL
     slip_tol: float | None = None
     polish: bool = True
 

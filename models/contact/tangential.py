@@ -30,7 +30,7 @@ import numpy as np
 
 from singletrack._validate import instance_of, integer, one_of, positive
 from singletrack.errors import ConfigError, ModelError
-from singletrack.models.contact.backends import merge_options
+from singletrack.models.contact.backends import DEFAULT_TOL, merge_options
 from singletrack.models.contact.friction_sets import (
     CONES,
     FULL_SLIP_RTOL,
@@ -50,12 +50,6 @@ from singletrack.models.contact.tangential_paths import (
 from singletrack.status import SolveStatus
 
 __all__ = ["TangentialOptions", "TangentialSolution", "solve_tangential", "DEFAULT_TOL", "DEFAULT_MAX_ITER"]
-
-DEFAULT_TOL = 1e-10
-"""Default solver tolerance: OSQP's eps_abs/eps_rel, Clarabel's gap and feasibility
-tolerances, the CG KKT test (relative to the displacement scale) and the PGS step
-(relative to max mu fz_i).  At 1e-10 the stick sets of the Cattaneo-Mindlin
-benchmark agree cell for cell between independent methods."""
 
 DEFAULT_MAX_ITER = 20000
 """Default iteration guard: PGS sweeps per shift and CG iterations (OSQP has its own
