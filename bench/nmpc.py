@@ -3,7 +3,7 @@
 RTI runs three ways in the same process (the machine is shared and noisy, so compare the ratios):
 ``rti_monolithic`` (the first implementation: the whole-horizon SX graph differentiated at once, in
 CasADi's VM), ``rti_structured_vm`` (one stage function with RK4 forward sensitivities, mapped over
-the N stages, VM) and ``rti_osqp`` (the default: the same compiled to C, `singletrack.mpc.codegen`).
+the N stages, VM) and ``rti_osqp`` (the default: the same compiled to C, `singletrack.codegen`).
 Each step's time is split into the QP data evaluation (``qp_data``) and the QP solve (``qp``), and
 measured twice: wall clock (``*_step_s``, what the issue asks) and the CPU time of this process
 (``cpu_*_step_s``: on a 2-core machine shared with ~5 CPU-bound jobs the wall time of a ~3 ms step is

@@ -16,7 +16,7 @@ controller's own prediction model therefore removes most of the noise at little 
 (``H = I``, the simulator's `Measurement`), whose time update is the model integrated over the
 control period with the control actually applied (``Measurement.u_prev``: after the actuator
 limits), by RK4 with its Jacobian by forward sensitivities
-(`singletrack.mpc.codegen.rk4_sensitivities`, the NMPC's scheme).  Channels without noise
+(`singletrack.codegen.rk4_sensitivities`, the NMPC's scheme).  Channels without noise
 (positions, roll rate, steering) get a tiny measurement variance, so the filter returns them
 essentially as measured.  `DiscreteEKF` itself is not used because its measurements must be
 model outputs, and the motorcycle's outputs do not include its states.
@@ -116,7 +116,7 @@ class ModelStateFilter:
 
     def __init__(self, model: Model, measurement_std: Mapping[str, float],
                  options: StateFilterOptions | None = None, p=None) -> None:
-        from singletrack.mpc.codegen import rk4_sensitivities
+        from singletrack.codegen import rk4_sensitivities
 
         if not isinstance(model, Model):
             raise ConfigError(f"ModelStateFilter: model of type {type(model).__name__}; accepted: singletrack Model")

@@ -242,7 +242,7 @@ def test_structured_qp_data_equal_the_monolithic_reference(codegen):
 
 def test_codegen_without_compiler_falls_back_to_the_vm(monkeypatch):
     """No C compiler: `compile_function` warns and returns None, the problem keeps CasADi's VM."""
-    from singletrack.mpc.codegen import compile_function
+    from singletrack.codegen import compile_function
     monkeypatch.setenv("CC", "/nonexistent/cc")
     x = ca.SX.sym("x", 2)
     with pytest.warns(RuntimeWarning):

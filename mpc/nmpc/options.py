@@ -182,12 +182,12 @@ class NMPCOptions:
     qp_data : {"structured", "monolithic"}
         How mode "rti" evaluates the QP data: "structured" (default) maps ONE stage function (the
         interval's RK4 map with its Jacobians by forward sensitivity propagation,
-        `singletrack.mpc.codegen.rk4_sensitivities`) over the N stages and assembles the banded
+        `singletrack.codegen.rk4_sensitivities`) over the N stages and assembles the banded
         constraint Jacobian from its blocks; "monolithic" differentiates the whole-horizon SX graph
         at once (the first implementation, kept as the reference: same numbers to rounding).
     codegen : bool
         Compile the structured QP data to C with the machine's C compiler (cached,
-        `singletrack.mpc.codegen.compile_function`; gcc -O1 ~5 s at N = 40 the first time); without a
+        `singletrack.codegen.compile_function`; gcc -O1 ~5 s at N = 40 the first time); without a
         compiler the QP data run in CasADi's virtual machine.  Ignored for ``qp_data="monolithic"``.
     weights : NMPCWeights
     limits : NMPCLimits

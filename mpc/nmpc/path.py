@@ -77,9 +77,9 @@ import casadi as ca
 import numpy as np
 
 from singletrack._validate import instance_of
+from singletrack.codegen import rk4_sensitivities
 from singletrack.errors import ConfigError
 from singletrack.models.core import Model
-from singletrack.mpc.codegen import rk4_sensitivities
 from singletrack.mpc.nmpc.motorcycle import MotorcycleNMPC
 from singletrack.mpc.nmpc.options import NMPCOptions, PathFollowingOptions
 from singletrack.ocp.paths import require_continuity

@@ -13,7 +13,7 @@ Solvers (``mode``):
   by one CasADi function and solved by a `casadi.conic` (OSQP by default, warm-started with the
   previous multipliers; qrqp, qpOASES); the full step is taken.  A QP that does not report
   success, or returns a non-finite step, is a failed step.  The QP data come from ONE stage
-  function (RK4 with its forward sensitivities, `singletrack.mpc.codegen.rk4_sensitivities`)
+  function (RK4 with its forward sensitivities, `singletrack.codegen.rk4_sensitivities`)
   mapped over the N stages and compiled to C (``qp_data``, ``codegen``).
 * ``"nlp"``: the full NLP to convergence each step (Ipopt or FATROP).
 
@@ -74,11 +74,11 @@ class MultipleShootingProblem:
         Evaluation of the RTI QP data (`NMPCOptions.qp_data`); both give the same numbers to rounding.
     stage_jacobian : casadi.Function, optional
         ``(x, u) -> (F(x, u), dF/dx, dF/du)``, shapes (nx,1), (nx,nx), (nx,nu): ``step`` with its
-        Jacobians, e.g. `singletrack.mpc.codegen.rk4_sensitivities` (small code, about half the
+        Jacobians, e.g. `singletrack.codegen.rk4_sensitivities` (small code, about half the
         flops of AD of the expanded RK4); default: AD of ``step``.  It must be the same map as
         ``step`` (used by mode "rti" with ``qp_data="structured"`` only; ``step`` defines the NLP).
     codegen : bool
-        Compile the structured QP data to C (`singletrack.mpc.codegen.compile_function`); falls
+        Compile the structured QP data to C (`singletrack.codegen.compile_function`); falls
         back to CasADi's VM without a compiler.  Attribute ``codegen`` tells which one runs.
     """
 
@@ -139,7 +139,7 @@ class MultipleShootingProblem:
                 fast = self._structured_qp_data(step, stage_jacobian, stage_pc, xs, us, W, Pm, R, regularization)
                 self.qp_data = fast
                 if codegen:
-                    from singletrack.mpc.codegen import compile_function
+                    from singletrack.codegen import compile_function
                     compiled = compile_function(fast)
                     if compiled is not None:
                         self.qp_data, self.codegen = compiled, True

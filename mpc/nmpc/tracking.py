@@ -53,8 +53,8 @@ import math
 import casadi as ca
 import numpy as np
 
+from singletrack.codegen import rk4_sensitivities
 from singletrack.models.core import Model
-from singletrack.mpc.codegen import rk4_sensitivities
 from singletrack.mpc.nmpc.motorcycle import MotorcycleNMPC
 from singletrack.mpc.nmpc.options import NMPCOptions
 from singletrack.ocp.paths import require_continuity

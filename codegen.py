@@ -1,4 +1,4 @@
-"""Fast evaluation of the NMPC's QP data: structured RK4 sensitivities and cached C code generation.
+"""Compiled CasADi functions shared by every layer: cached C code generation, and structured RK4 sensitivities.
 
 Two pieces, used by `singletrack.mpc.nmpc.shooting.MultipleShootingProblem` (issue 5, "RTI step time"):
 
