@@ -67,20 +67,20 @@ def finite(name: str, value: object, *, unit: str = "") -> float:
 
 def integer(name: str, value: object, *, minimum: int | None = None, maximum: int | None = None) -> int:
     """An integer (not a bool, not a float) within ``[minimum, maximum]``; returns it as int."""
-    parts = ["integer"]
+    if not isinstance(value, bool) and isinstance(value, numbers.Integral):
+        v = int(value)
+        if (minimum is None or v >= minimum) and (maximum is None or v <= maximum):
+            return v
+    # the message is built only on failure: this check sits on hot paths (path evaluation)
     if minimum is not None and maximum is not None:
-        parts.append(f"in [{minimum}, {maximum}]")
+        accepted = f"integer in [{minimum}, {maximum}]"
     elif minimum is not None:
-        parts.append(f">= {minimum}")
+        accepted = f"integer >= {minimum}"
     elif maximum is not None:
-        parts.append(f"<= {maximum}")
-    accepted = " ".join(parts)
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise ConfigError(f"{name} = {value!r}; accepted: {accepted}")
-    v = int(value)
-    if (minimum is not None and v < minimum) or (maximum is not None and v > maximum):
-        raise ConfigError(f"{name} = {value!r}; accepted: {accepted}")
-    return v
+        accepted = f"integer <= {maximum}"
+    else:
+        accepted = "integer"
+    raise ConfigError(f"{name} = {value!r}; accepted: {accepted}")
 
 
 def one_of(name: str, value: object, accepted: Collection) -> object:
