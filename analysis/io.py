@@ -1,11 +1,14 @@
 """Atomic results I/O: NetCDF datasets and JSON, written through a temp file and renamed.
 
-Every writer creates ``.<name>.<random>.tmp`` in the destination's directory,
-writes and ``fsync``s it, then ``os.replace``s it onto the destination. The
-rename is atomic on POSIX and Windows within one file system, so a crash
-leaves either the old file or the new one, never a half-written file; a sweep
-can treat "file exists" as "result complete". A failed write removes its temp
-file.
+Every writer creates ``.<name>.<pid>-<random>.tmp`` in the destination's
+directory, writes and ``fsync``s it, gives it the mode a plain ``open`` would
+(``0666 & ~umask``: 0644 under the usual umask 022), then ``os.replace``s it onto
+the destination. The rename is atomic on POSIX and Windows within one file
+system, so a crash leaves either the old file or the new one, never a
+half-written file; a sweep can treat "file exists" as "result complete". A
+failed write removes its temp file; a killed one leaves it behind, and the next
+write of the same destination removes it (its writer's process id no longer
+runs).
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ import json
 import math
 import os
 import tempfile
+import time
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from enum import Enum
@@ -26,8 +30,8 @@ import xarray as xr
 
 from singletrack.errors import ConfigError
 
-__all__ = ["atomic_path", "h5netcdf_available", "save_dataset", "load_dataset", "save_json", "load_json", "netcdf_safe",
-           "to_jsonable"]
+__all__ = ["atomic_path", "remove_stale_temps", "h5netcdf_available", "save_dataset", "load_dataset", "save_json",
+           "load_json", "netcdf_safe", "to_jsonable"]
 
 _TMP_SUFFIX = ".tmp"
 # Marks int64 variables narrowed to int32 for NetCDF-3 so that load_dataset restores the dtype.
@@ -58,18 +62,85 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     if dest.name == "" or dest.is_dir():
         raise ConfigError(f"path = {str(path)!r} is a directory; accepted: a file path")
     dest.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=_TMP_SUFFIX, dir=dest.parent)
+    remove_stale_temps(dest)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{dest.name}.{os.getpid()}-", suffix=_TMP_SUFFIX, dir=dest.parent)
     os.close(fd)
     tmp = Path(tmp_name)
     try:
         yield tmp
         with open(tmp, "rb+") as fh:  # flush file contents to disk before the rename makes them visible
             os.fsync(fh.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; a result file follows the umask like open()
         os.replace(tmp, dest)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
     _fsync_dir(dest.parent)
+
+
+def _umask() -> int:
+    """The process umask, read without changing it where Linux allows (``/proc/self/status``)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)  # elsewhere: the set-and-restore idiom (not thread-safe, but brief)
+    os.umask(mask)
+    return mask
+
+
+def _pid_running(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OSError):
+        return True  # exists (another user's) or cannot tell: keep its file
+    return True
+
+
+#: a temp file without a writer id (the earlier ``.<name>.<random>.tmp`` form) is stale after this long, s
+_LEGACY_STALE_S = 3600.0
+
+
+def remove_stale_temps(path: str | os.PathLike) -> list[Path]:
+    """Remove the temp files a killed writer of ``path`` left beside it.
+
+    A temp file ``.<name>.<pid>-<random>.tmp`` is stale when process ``pid`` no
+    longer runs on this machine; an older ``.<name>.<random>.tmp`` (no pid) when it
+    is more than an hour old. Files of a running writer are kept, so two processes
+    writing the same destination do not break each other.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files removed.
+    """
+    dest = Path(path)
+    removed = []
+    prefix = f".{dest.name}."
+    try:
+        candidates = [c for c in dest.parent.iterdir() if c.name.startswith(prefix) and c.name.endswith(_TMP_SUFFIX)]
+    except OSError:
+        return removed
+    now = time.time()
+    for cand in candidates:
+        middle = cand.name[len(prefix):-len(_TMP_SUFFIX)]
+        pid_text, sep, _ = middle.partition("-")
+        try:
+            if sep and pid_text.isdigit():
+                stale = int(pid_text) != os.getpid() and not _pid_running(int(pid_text))
+            else:
+                stale = now - cand.stat().st_mtime > _LEGACY_STALE_S
+            if stale:
+                cand.unlink()
+                removed.append(cand)
+        except OSError:
+            continue  # vanished meanwhile, or not ours to remove
+    return removed
 
 
 def _fsync_dir(directory: Path) -> None:

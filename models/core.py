@@ -486,7 +486,38 @@ class Model:
                              f"{xb.shape[0]}, {ub.shape[0]}, {pb.shape[0]}")
         return xb, ub, pb, (bx or bu or bp), (sizes.pop() if sizes else 1)
 
-    def rhs(self, x, u, p=None) -> np.ndarray:
+    def _first_nonfinite(self, arr: np.ndarray, names: Sequence[str], kind: str, batched: bool) -> None:
+        bad = ~np.isfinite(arr)
+        if not bad.any():
+            return
+        row, col = (int(i) for i in np.argwhere(bad)[0])
+        where = f" (sample {row})" if batched else ""
+        raise ModelError(
+            f"{self.name}: {kind} {names[col]!r} = {float(arr[row, col])!r}{where}; accepted: finite float "
+            f"({int(bad.sum())} non-finite entr{'y' if bad.sum() == 1 else 'ies'} in {kind})"
+        )
+
+    def check_finite(self, x=None, u=None, p=None) -> None:
+        """Raise `ModelError` naming the first NaN/inf entry of ``x``, ``u`` or ``p``.
+
+        Parameters
+        ----------
+        x : array_like, shape (n_x,) or (N, n_x), optional
+        u : array_like, shape (n_u,) or (N, n_u), optional
+        p : array_like, shape (n_p,) or (N, n_p), optional
+            Each given argument is checked; None skips it.
+
+        Raises
+        ------
+        ModelError
+            ``"<model>: state 'phi' = nan (sample 3); accepted: finite float"``.
+        """
+        for value, vs, kind in ((x, self.x, "state"), (u, self.u, "control"), (p, self.p, "parameter")):
+            if value is not None:
+                arr, batched = self._batch(value, len(vs), {"state": "x", "control": "u", "parameter": "p"}[kind])
+                self._first_nonfinite(arr, vs.names, kind, batched)
+
+    def rhs(self, x, u, p=None, *, check_finite: bool = False) -> np.ndarray:
         """Evaluate ``f(x, u, p)`` numerically.
 
         Parameters
@@ -495,18 +526,40 @@ class Model:
         u : array_like, shape (n_u,) or (N, n_u)
         p : array_like, shape (n_p,) or (N, n_p), optional
             Defaults to `p_default`.
+        check_finite : bool, default False
+            Raise `ModelError` naming the variable and its value when an entry of
+            ``x``, ``u`` or ``p`` is NaN/inf, or when ``f`` evaluates to NaN/inf at
+            finite inputs (the derivative's name is given then). Off by default: the
+            check costs a pass over every array, and solvers call ``rhs`` in loops.
 
         Returns
         -------
         numpy.ndarray, shape (n_x,) or (N, n_x)
         """
         xb, ub, pb, batched, n = self._args(x, u, p)
+        if check_finite:
+            self._check_inputs(xb, ub, pb, batched)
         fm = self.f if n == 1 else self.f.map(n)
         out = np.array(fm(xb.T, ub.T, pb.T)).T
+        if check_finite:
+            self._first_nonfinite(out, [f"d{nm}/dt" for nm in self.state_names], "derivative", batched)
         return out if batched else out[0]
 
-    def outputs(self, x, u, p=None) -> dict[str, np.ndarray]:
+    def _check_inputs(self, xb: np.ndarray, ub: np.ndarray, pb: np.ndarray, batched: bool) -> None:
+        self._first_nonfinite(xb, self.state_names, "state", batched)
+        self._first_nonfinite(ub, self.control_names, "control", batched)
+        self._first_nonfinite(pb, self.parameter_names, "parameter", batched)
+
+    def outputs(self, x, u, p=None, *, check_finite: bool = False) -> dict[str, np.ndarray]:
         """Evaluate every named output.
+
+        Parameters
+        ----------
+        x, u, p : array_like
+            As in `rhs`.
+        check_finite : bool, default False
+            Raise `ModelError` naming the variable and its value when an input entry
+            is NaN/inf, or naming the output when one evaluates to NaN/inf.
 
         Returns
         -------
@@ -517,6 +570,8 @@ class Model:
         if self.output_function is None:
             return {}
         xb, ub, pb, batched, n = self._args(x, u, p)
+        if check_finite:
+            self._check_inputs(xb, ub, pb, batched)
         h = self.output_function if n == 1 else self.output_function.map(n)
         res = h(x=xb.T, u=ub.T, p=pb.T)
         out = {}
@@ -526,13 +581,18 @@ class Model:
             val = np.array(res[k]).reshape(rows, n, cols).transpose(1, 0, 2)
             val = val[:, 0, 0] if rows == cols == 1 else (val[:, :, 0] if cols == 1 else val)
             out[k] = val if batched else val[0]
+            if check_finite and not np.all(np.isfinite(val)):
+                idx = tuple(int(i) for i in np.argwhere(~np.isfinite(val))[0])
+                where = f" (sample {idx[0]})" if batched else ""
+                raise ModelError(f"{self.name}: output {k!r} = {float(val[idx])!r}{where} at finite inputs; "
+                                 f"accepted: finite float")
         return out
 
-    def output(self, name: str, x, u, p=None):
-        """Evaluate one named output."""
+    def output(self, name: str, x, u, p=None, *, check_finite: bool = False):
+        """Evaluate one named output (``check_finite`` as in `outputs`)."""
         if name not in self.output_units:
             raise ModelError(f"{self.name}: unknown output '{name}'; known: {list(self.output_units)}")
-        return self.outputs(x, u, p)[name]
+        return self.outputs(x, u, p, check_finite=check_finite)[name]
 
     # ------------------------------------------------------------------ discretization
     def discretize(self, dt: float, options: IntegratorOptions | None = None) -> ca.Function:

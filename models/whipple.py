@@ -18,11 +18,11 @@ re-typed here.
 
 Parameter names are those of ``bicycleparameters`` (``lam`` for the steer-axis
 tilt, ``rR`` for the rear-wheel radius, ``IBxz`` ...).  The default values are
-Table 1 of the paper, read from the copy ``bicycleparameters`` ships
-(``bicycleparameters/tests/parameter_sets/benchmark-benchmark.yml``).  The
-other copy it ships, ``app-data/bicycles/Benchmark/Parameters/
-BenchmarkBenchmark.txt``, rounds ``IHxx, IHxz, IHzz`` to 0.0589, -0.0076,
-0.0071 and does not reproduce the paper's 14-digit results; it is not used.
+Table 1 of the paper, shipped as ``params/whipple/meijaard_2007_benchmark.toml``
+(copied verbatim from ``bicycleparameters/tests/parameter_sets/benchmark-benchmark.yml``,
+which is not part of that package's supported interface).  The other copy it
+ships, ``app-data/bicycles/Benchmark/Parameters/BenchmarkBenchmark.txt``, rounds
+``IHxx, IHxz, IHzz`` to 0.0589, -0.0076, 0.0071 and does not reproduce the paper's 14-digit results; it is not used.
 """
 
 from __future__ import annotations
@@ -47,6 +47,7 @@ __all__ = [
     "CriticalSpeeds",
     "WhippleBenchmark",
     "benchmark_parameters",
+    "BENCHMARK_FILE",
     "whipple_benchmark",
 ]
 
@@ -128,20 +129,16 @@ _BODY_INERTIA = {
 _INERTIA_RTOL = 1e-12
 
 
-def _benchmark_yaml_path() -> Path:
-    import bicycleparameters
-
-    return (
-        Path(bicycleparameters.__file__).parent
-        / "tests" / "parameter_sets" / "benchmark-benchmark.yml"
-    )
+#: Table 1 of Meijaard et al. (2007), shipped with singletrack (copied verbatim from
+#: bicycleparameters' ``tests/parameter_sets/benchmark-benchmark.yml``; the TOML names its source).
+BENCHMARK_FILE: Path = Path(__file__).resolve().parents[1] / "params" / "whipple" / "meijaard_2007_benchmark.toml"
 
 
 def benchmark_parameters() -> dict[str, float]:
     """Return the benchmark parameters of Meijaard et al. (2007), Table 1.
 
-    Read from the parameter file ``bicycleparameters`` ships; a fresh dict on
-    every call.
+    Read from `BENCHMARK_FILE` (``params/whipple/meijaard_2007_benchmark.toml``);
+    a fresh dict on every call.
 
     Returns
     -------
@@ -152,27 +149,27 @@ def benchmark_parameters() -> dict[str, float]:
     Raises
     ------
     ModelError
-        If the installed ``bicycleparameters`` lacks the file or the file does
-        not hold exactly the 26 parameters.
+        If the file is unreadable or does not hold exactly the 26 parameters
+        with the units of `PARAMETER_INFO`.
     """
-    import yaml  # a dependency of bicycleparameters
+    import tomllib
 
-    path = _benchmark_yaml_path()
+    path = BENCHMARK_FILE
     try:
-        with path.open() as f:
-            data = yaml.safe_load(f)
-    except OSError as exc:
+        with path.open("rb") as f:
+            data = tomllib.load(f)
+    except (OSError, tomllib.TOMLDecodeError) as exc:
         raise ModelError(
-            f"benchmark parameter file {path} of bicycleparameters is not readable ({exc}); "
+            f"benchmark parameter file {path} is not readable ({exc}); "
             "pass all 26 parameters explicitly as WhippleBenchmark(params=...)"
         ) from exc
-    values = dict(data["values"])
-    values.pop("v", None)  # the file also stores an operating speed, not a parameter
+    values = data.get("values", {})
     if set(values) != set(PARAMETER_INFO):
-        raise ModelError(
-            f"{path} holds parameters {sorted(values)}, expected {sorted(PARAMETER_INFO)}"
-        )
-    return {key: float(values[key]) for key in PARAMETER_INFO}
+        raise ModelError(f"{path} holds parameters {sorted(values)}, expected {sorted(PARAMETER_INFO)}")
+    for key, info in PARAMETER_INFO.items():
+        if values[key].get("unit") != info.unit:
+            raise ModelError(f"{path}: {key} has unit {values[key].get('unit')!r}, expected {info.unit!r}")
+    return {key: float(values[key]["value"]) for key in PARAMETER_INFO}
 
 
 def _validated(params: Mapping[str, object]) -> dict[str, float]:

@@ -34,6 +34,7 @@ import scipy.sparse as sp
 from singletrack._validate import in_range, one_of, positive
 from singletrack.errors import ModelError
 from singletrack.models.contact.backends import DEFAULT_TOL
+from singletrack.models.contact.friction_sets import check_loads
 from singletrack.models.contact.network import NetworkSolution, solve_network
 
 __all__ = [
@@ -173,6 +174,8 @@ def beam_network(
     c, h = p.c, p.h
     in_range("Lx", Lx, 0.0, p.R_o, unit="m", closed=(False, False))  # a patch inside the tread radius R_o
     positive("Ly", Ly, unit="m")
+    if Fz is not None:
+        Fz = positive("Fz", Fz, unit="N")  # a total normal load: the tire presses on the road
     nx, ny = int(np.ceil(Lx / c)) + 1, int(np.ceil(Ly / c)) + 1
     I, J = np.meshgrid(np.arange(-nx, nx + 1), np.arange(-ny, ny + 1), indexing="ij")
     inside = (I * c / Lx) ** 2 + (J * c / Ly) ** 2 <= 1.0
@@ -197,8 +200,12 @@ def beam_network(
     pn = np.asarray(pressure(centers[:, 0], centers[:, 1]) if callable(pressure) else pressure, float)
     if pn.shape != (len(centers),):
         raise ModelError(f"pressure gives shape {pn.shape}; expected ({len(centers)},)")
+    check_loads("pressure", pn, unit="Pa")
     fz = pn * c * c
     if Fz is not None:
+        if not fz.sum() > 0:
+            raise ModelError(f"pressure is zero at all {len(centers)} beam centres; Fz = {Fz!r} N cannot be "
+                             f"distributed; accepted: a pressure > 0 somewhere in the patch")
         fz = fz * (Fz / fz.sum())
         pn = fz / (c * c)
     H = float(np.sqrt(p.R_o ** 2 - Lx ** 2))

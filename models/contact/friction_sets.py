@@ -39,6 +39,7 @@ __all__ = [
     "gauge",
     "cellwise_rows",
     "friction_limits",
+    "check_loads",
     "full_slip_forces",
 ]
 
@@ -166,9 +167,25 @@ def friction_limits(fz, mu: float, n: int) -> np.ndarray:
     fz = np.asarray(fz, dtype=float).reshape(-1)
     if fz.shape != (n,):
         raise ModelError(f"fz has shape {fz.shape}; expected ({n},) to match the matrix")
-    if not np.all(np.isfinite(fz)) or np.any(fz < 0):
-        raise ModelError("fz must be finite and >= 0 (normal forces, N)")
+    check_loads("fz", fz, unit="N")
     return positive("mu", mu) * fz
+
+
+def check_loads(name: str, values, *, unit: str) -> np.ndarray:
+    """``values`` as a float array whose entries are all finite and >= 0.
+
+    Raises
+    ------
+    ModelError
+        Naming the first bad entry: ``"fz[3] = -2.5 N; accepted: finite >= 0 (3 of 40 entries bad)"``.
+    """
+    arr = np.asarray(values, dtype=float).reshape(-1)
+    bad = ~np.isfinite(arr) | (arr < 0)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ModelError(f"{name}[{i}] = {float(arr[i])!r} {unit}; accepted: finite >= 0 "
+                         f"({int(bad.sum())} of {arr.size} entries bad)")
+    return arr
 
 
 def full_slip_forces(g_lim: np.ndarray, direction: np.ndarray) -> np.ndarray:

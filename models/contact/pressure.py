@@ -207,6 +207,7 @@ def normal_pressure(Lx: float, Ly: float, F_z: float, fm: FourierMichell):
     (Remark 4.1 gives no 2-D formula; ASSUMED).  The uniform term of (4.8)
     makes int_P P_n dS = F_z exactly (by 2-D quadrature in elliptic coordinates).
     """
+    positive("F_z", F_z, unit="N")
     r = np.linspace(0, 1, 401)
     s1 = -fm.sigma_rr_x(Lx * r)
     # int over ellipse = 2 pi Lx Ly int_0^1 s(r) r dr

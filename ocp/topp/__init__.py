@@ -56,6 +56,7 @@ discretized problem.
 
 from singletrack.ocp.topp.compiled import CompiledStages
 from singletrack.ocp.topp.constraints import (
+    MU_MAX,
     FrictionEllipse,
     FrictionPolygon,
     G,
@@ -73,6 +74,8 @@ from singletrack.ocp.topp.constraints import (
 )
 from singletrack.ocp.topp.problem import (
     ACTIVE_TOL,
+    MAX_STAGES,
+    V_MAX,
     MethodOutput,
     PolygonOptions,
     TOPPMethod,
@@ -89,5 +92,5 @@ __all__ = [
     # constraint sets (the former singletrack.ocp.topp_constraints module)
     "StageData", "GridGeometry", "FrictionEllipse", "FrictionPolygon", "LongitudinalLimits", "LeanLimit",
     "SpeedLimit", "PowerLimit", "MotorcycleLimits", "motorcycle_limits", "point_mass_constraints", "polygonize",
-    "polygon_shape", "G",
+    "polygon_shape", "G", "MU_MAX", "V_MAX", "MAX_STAGES",
 ]

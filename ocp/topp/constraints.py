@@ -93,6 +93,7 @@ __all__ = [
     "polygonize",
     "polygon_shape",
     "G",
+    "MU_MAX",
 ]
 
 #: standard gravity used by the point-mass helpers, m/s^2 (Table 2.1 assumes the same value)
@@ -422,9 +423,22 @@ def polygonize(constraint, sides: int, kind: Literal["circumscribed", "inscribed
     return constraint
 
 
+#: Largest peak tire-road friction coefficient a TOPP problem accepts. Racing slicks on dry
+#: asphalt reach about 1.5-2 and prepared drag strips about 4; 5 leaves room above Table 2.1's
+#: own peak (mu_x = 2.59) and keeps ``mu g`` and the lap time physical (``mu = 1e300`` gave 0 s).
+MU_MAX = 5.0
+
+
+def _check_mu(name: str, value: float, peak: float, what: str) -> None:
+    if peak > MU_MAX:
+        raise ConfigError(f"{name} = {value!r} gives {what} = {peak:.6g}; accepted: a peak friction coefficient "
+                          f"<= {MU_MAX:g} (racing slicks reach about 1.5-2, prepared drag strips about 4)")
+
+
 def point_mass_constraints(mu: float, g: float = G) -> tuple[FrictionEllipse]:
-    """The friction circle ``|a| <= mu g`` of a point mass."""
-    positive("mu", mu)
+    """The friction circle ``|a| <= mu g`` of a point mass (``0 < mu <= MU_MAX``)."""
+    mu = positive("mu", mu)
+    _check_mu("mu", mu, mu, "a friction coefficient")
     return (FrictionEllipse(mu * g, mu * g, name="friction_circle"),)
 
 
@@ -495,6 +509,7 @@ def motorcycle_limits(params=None, *, mu_scale: float = 1.0, phi_max: float | No
     g, m, l, l_b, h = p.g, p.m, p.l, p.l_b, p.h_b
     mu_x = mu_scale * p.k_lambda * p.lambda_sm / p.F_z_nominal
     mu_y = mu_scale * p.k_gamma * math.tan(p.lambda_gm) / p.F_z_nominal
+    _check_mu("mu_scale", mu_scale, max(mu_x, mu_y), f"tire peaks mu_x = {mu_x:.6g}, mu_y = {mu_y:.6g}; largest")
     a_brake = mu_x * g
     a_trac = mu_x * g if l <= mu_x * h else min(mu_x * g * (l - l_b) / (l - mu_x * h), mu_x * g)
     a_y = mu_y * g

@@ -18,11 +18,19 @@ from singletrack.ocp.paths import Path, SpeedProfile
 from singletrack.ocp.topp.constraints import GridGeometry, polygon_shape
 from singletrack.status import SolveStatus
 
-__all__ = ["ACTIVE_TOL", "TOPPMethod", "TOPPProblem", "TOPPProfile", "PolygonOptions", "MethodOutput",
-           "uniform_grid"]
+__all__ = ["ACTIVE_TOL", "V_MAX", "MAX_STAGES", "TOPPMethod", "TOPPProblem", "TOPPProfile", "PolygonOptions",
+           "MethodOutput", "uniform_grid"]
 
 #: relative tolerance on constraint rows for reporting a constraint as active
 ACTIVE_TOL = 1e-6
+
+#: Largest boundary speed, m/s: above the motorcycle land-speed record (605.7 km/h = 168 m/s,
+#: 2010); beyond it no single-track model here is valid and ``v^2`` loses the problem's scaling.
+V_MAX = 200.0
+
+#: Largest number of stages N: the reachability solve peaks at about 1 kB per stage
+#: (RSS measured at N = 1e5 and 4e5, `ocp/topp` tests), so 1e6 stages need about 1 GB.
+MAX_STAGES = 1_000_000
 
 
 class TOPPMethod(enum.Enum):
@@ -46,11 +54,17 @@ class PolygonOptions:
 
 def uniform_grid(path: Path, n: int) -> np.ndarray:
     """``n + 1`` equally spaced arc lengths on ``[0, path.length]`` (m)."""
-    return np.linspace(0.0, path.length, integer("grid n (number of stages)", n, minimum=2) + 1)
+    return np.linspace(0.0, path.length, integer("grid n (number of stages)", n, minimum=2, maximum=MAX_STAGES) + 1)
 
 
 def _speed(value, name):
-    return None if value is None else nonnegative(name, value, unit="m/s")
+    if value is None:
+        return None
+    v = nonnegative(name, value, unit="m/s")
+    if v > V_MAX:
+        raise ConfigError(f"{name} = {value!r} m/s; accepted: [0, {V_MAX:g}] m/s (above the motorcycle "
+                          f"land-speed record, 168 m/s, no single-track model here is valid)")
+    return v
 
 
 @dataclass(frozen=True, eq=False)
@@ -90,6 +104,9 @@ class TOPPProblem:
             L = self.path.length
             if s.ndim != 1 or s.shape[0] < 3 or not np.isfinite(s).all() or not (np.diff(s) > 0).all():
                 raise ConfigError("grid must be an int >= 2 or a strictly increasing 1-D array of >= 3 arc lengths")
+            if s.shape[0] > MAX_STAGES + 1:
+                raise ConfigError(f"grid has {s.shape[0]} arc lengths; accepted: at most {MAX_STAGES + 1} "
+                                  f"(about 1 kB per stage)")
             if abs(s[0]) > 1e-9 * L or abs(s[-1] - L) > 1e-9 * L:
                 raise ConfigError(f"grid must span [0, {L!r}] m, got [{s[0]!r}, {s[-1]!r}]")
         s = s.copy()

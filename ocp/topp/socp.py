@@ -13,6 +13,7 @@ import numpy as np
 from singletrack.errors import ConfigError
 from singletrack.ocp.topp.compiled import CompiledStages
 from singletrack.ocp.topp.problem import MethodOutput, TOPPProblem
+from singletrack.ocp.topp.reachability import solve_reachability
 from singletrack.status import SolveStatus
 
 __all__ = ["solve_socp"]
@@ -65,7 +66,7 @@ def solve_socp(problem: TOPPProblem, solver: str = "CLARABEL") -> MethodOutput:
     try:
         prob.solve(solver=solver, **_SOLVER_OPTIONS.get(solver, {}))
     except cp.error.SolverError as exc:
-        return MethodOutput.failed(n, SolveStatus.SOLVER_ERROR, f"{solver}: {exc}")
+        return _not_solved(problem, f"{solver}: {exc}")
     if prob.status in ("optimal", "optimal_inaccurate"):
         bv = np.maximum(np.asarray(b.value), 0.0)
         if not problem.periodic:  # equality constraints, restored exactly (interior solvers stop ~1e-8 off)
@@ -74,4 +75,20 @@ def solve_socp(problem: TOPPProblem, solver: str = "CLARABEL") -> MethodOutput:
         return MethodOutput(bv, av, SolveStatus.OPTIMAL, None, f"{solver}: {prob.status}")
     if prob.status in ("infeasible", "infeasible_inaccurate"):
         return MethodOutput.failed(n, SolveStatus.INFEASIBLE, f"{solver}: {prob.status}")
-    return MethodOutput.failed(n, SolveStatus.SOLVER_ERROR, f"{solver}: {prob.status}")
+    return _not_solved(problem, f"{solver}: {prob.status}")
+
+
+def _not_solved(problem: TOPPProblem, message: str) -> MethodOutput:
+    """A conic solve that neither converged nor certified infeasibility.
+
+    The objective is >= 0, so "unbounded" (a dual-infeasibility certificate) or a
+    solver failure is numerical; the reachability analysis of the same
+    discretization decides feasibility exactly (backward/forward sets of
+    intervals), so an infeasible problem is reported ``INFEASIBLE`` at the grid
+    point that analysis finds, like the other two methods.
+    """
+    ref = solve_reachability(problem)
+    if ref.status is SolveStatus.INFEASIBLE:
+        return MethodOutput.failed(problem.n, SolveStatus.INFEASIBLE,
+                                   f"{message}; reachability: {ref.message}", ref.infeasible_index)
+    return MethodOutput.failed(problem.n, SolveStatus.SOLVER_ERROR, message)
