@@ -28,10 +28,11 @@ from typing import Any, Literal
 import numpy as np
 import xarray as xr
 
+from singletrack._provenance import CONVENTIONS, provenance_attrs
 from singletrack.errors import ConfigError
 
 __all__ = ["atomic_path", "remove_stale_temps", "h5netcdf_available", "save_dataset", "load_dataset", "save_json",
-           "load_json", "netcdf_safe", "to_jsonable"]
+           "load_json", "netcdf_safe", "to_jsonable", "with_provenance", "CONVENTIONS"]
 
 _TMP_SUFFIX = ".tmp"
 # Marks int64 variables narrowed to int32 for NetCDF-3 so that load_dataset restores the dtype.
@@ -256,6 +257,8 @@ def save_dataset(
     Parameters
     ----------
     ds : xarray.Dataset
+        Written with the provenance attributes of `with_provenance` added
+        (``Conventions``, ``history``, ``singletrack_version``, ``command_line``).
     path : str or PathLike
         Destination, conventionally ``*.nc``. Parent directories are created.
     engine : {"auto", "h5netcdf", "scipy"}
@@ -274,12 +277,27 @@ def save_dataset(
         raise ConfigError(f"save_dataset: ds of type {type(ds).__name__}; accepted: xarray.Dataset")
     engine = _resolve_engine(engine)
     dest = Path(path)
-    safe = netcdf_safe(ds)
+    safe = netcdf_safe(with_provenance(ds))
     if engine == "scipy":
         safe = _netcdf3_safe(safe)
     with atomic_path(dest) as tmp:
         safe.to_netcdf(tmp, engine=engine)
     return dest
+
+
+def with_provenance(ds: xr.Dataset, argv: list[str] | None = None) -> xr.Dataset:
+    """Shallow copy of ``ds`` with the global attributes every written file carries.
+
+    ``Conventions`` (CF-1.10), ``history`` (``"<UTC ISO time>: <command line>"``,
+    CF 2.6.2), ``singletrack_version`` and ``command_line`` (``sys.argv`` or
+    ``argv``), from `singletrack._provenance.provenance_attrs`. Attributes ``ds``
+    already has are kept, so a dataset stamped when it was built (the
+    simulator's) is written unchanged and reads back identical.
+    """
+    out = ds.copy(deep=False)
+    for key, value in provenance_attrs(argv).items():
+        out.attrs.setdefault(key, value)
+    return out
 
 
 def _netcdf3_safe(ds: xr.Dataset) -> xr.Dataset:

@@ -19,6 +19,19 @@ Keys (users and scripts read them; keep them stable):
     (inputs normalized by their nominal limits), 1.
 ``wall_time_s``
     Wall-clock time of the simulation, s.
+
+Two more keys (`OUTCOME_KEYS`) say how the run ended:
+
+``outcome``
+    ``"completed"`` (the run reached ``t_final`` with both wheels loaded),
+    ``"fell"`` (stopped by a fall detector: a ``stop_when`` reason starting
+    with ``"fall"``, `singletrack.mpc.simulation.roll_limit`), ``"wheel_lift"``
+    (completed, but a normal load ``F_fz`` or ``F_rz`` went negative: the Ch.2
+    model is physical only up to then, docs/errata.md) or ``"error"`` (NaN
+    state or control, integrator failure, or another stop reason such as a
+    wall-time budget).
+``t_end_s``
+    Time of the last sample, s (``t_final`` for a completed run).
 """
 
 from __future__ import annotations
@@ -30,7 +43,7 @@ import xarray as xr
 
 from singletrack.errors import ConfigError
 
-__all__ = ["METRIC_KEYS", "scenario_metrics"]
+__all__ = ["METRIC_KEYS", "OUTCOME_KEYS", "OUTCOMES", "run_outcome", "scenario_metrics"]
 
 METRIC_KEYS = (
     "rms_position_error_m",
@@ -45,6 +58,10 @@ METRIC_KEYS = (
     "control_effort",
     "wall_time_s",
 )
+
+#: the keys that describe how a run ended (a str and a float; not in METRIC_KEYS, whose values are numbers)
+OUTCOME_KEYS = ("outcome", "t_end_s")
+OUTCOMES = ("completed", "fell", "wheel_lift", "error")
 
 _NORMALIZATION = {"omega_sigma": 1.0, "lambda_fs": 0.1, "lambda_rs": 0.1}
 
@@ -65,6 +82,20 @@ def _lap_time(ds: xr.Dataset, period: float | None) -> float | None:
     return float(period) if t[-1] - t[0] >= period - 1e-9 else None
 
 
+def run_outcome(ds: xr.Dataset) -> str:
+    """One of `OUTCOMES` for a `simulate` result (rules in the module docstring)."""
+    term = str(ds.attrs.get("termination", ""))
+    if term == "stop_when":
+        return "fell" if str(ds.attrs.get("termination_detail", "")).startswith("fall") else "error"
+    if term != "completed":
+        return "error"
+    if "F_fz" in ds and "F_rz" in ds:
+        loads = np.minimum(ds["F_fz"].values, ds["F_rz"].values)
+        if np.any(np.isfinite(loads) & (loads < 0.0)):
+            return "wheel_lift"
+    return "completed"
+
+
 def scenario_metrics(ds: xr.Dataset, period: float | None = None) -> dict:
     """Metrics of a closed-loop run.
 
@@ -79,7 +110,7 @@ def scenario_metrics(ds: xr.Dataset, period: float | None = None) -> dict:
     Returns
     -------
     dict
-        The keys of `METRIC_KEYS`.
+        The keys of `METRIC_KEYS` and `OUTCOME_KEYS`.
     """
     for name in ("info_X_ref", "info_Y_ref", "phi_b", "phi_s", "lambda_fs", "lambda_rs", "gamma_f", "gamma_r"):
         if name not in ds:
@@ -103,4 +134,6 @@ def scenario_metrics(ds: xr.Dataset, period: float | None = None) -> dict:
         "max_slip_angle_rear_deg": math.degrees(float(np.abs(ds["gamma_r"].values).max())),
         "control_effort": float(np.trapezoid(effort, t) / duration) if duration > 0 else 0.0,
         "wall_time_s": float(ds.attrs.get("wall_time", float("nan"))),
+        "outcome": run_outcome(ds),
+        "t_end_s": float(t[-1]),
     }

@@ -17,6 +17,7 @@ from typing import Literal
 import numpy as np
 import xarray as xr
 
+from singletrack._provenance import provenance_attrs
 from singletrack._validate import integer
 from singletrack.errors import ConfigError
 from singletrack.models.core import IntegratorOptions, Model
@@ -185,21 +186,31 @@ class OCPResult:
 
         States over ``time`` (N+1), controls over ``control_time`` (N, the
         interval starts), scalar outputs of ``model`` (when given) over
-        ``control_time`` at the interval starts; units in attributes.
+        ``control_time`` at the interval starts; every variable has ``units``
+        and ``long_name``, the global attributes include the provenance of
+        `singletrack._provenance.provenance_attrs`.
         """
         data = {}
-        units_x = dict(zip(model.state_names, model.x.units)) if model is not None else {}
-        units_u = dict(zip(model.control_names, model.u.units)) if model is not None else {}
+        # without a model the units are not known here; CF wants a units string, so say so
+        meta_x = {v.name: (v.unit, v.description or f"state {v.name}") for v in model.x} if model is not None else {}
+        meta_u = {v.name: (v.unit, v.description or f"control {v.name}") for v in model.u} if model is not None else {}
         for i, n in enumerate(self.state_names):
-            data[n] = xr.DataArray(self.x[:, i], dims="time", attrs={"units": units_x.get(n, "")})
+            unit, long = meta_x.get(n, ("unknown", f"state {n}"))
+            data[n] = xr.DataArray(self.x[:, i], dims="time", attrs={"units": unit, "long_name": long})
         for i, n in enumerate(self.control_names):
-            data[n] = xr.DataArray(self.u[:, i], dims="control_time", attrs={"units": units_u.get(n, "")})
+            unit, long = meta_u.get(n, ("unknown", f"control {n}"))
+            data[n] = xr.DataArray(self.u[:, i], dims="control_time", attrs={"units": unit, "long_name": long})
         if model is not None and model.output_function is not None and self.N > 0:
             outs = model.outputs(self.x[:-1], self.u, self.p)
             for k, v in outs.items():
                 if np.ndim(v) == 1:
-                    data[k] = xr.DataArray(v, dims="control_time", attrs={"units": model.output_units[k]})
-        ds = xr.Dataset(data, coords={"time": self.t, "control_time": self.t[:-1]})
+                    data[k] = xr.DataArray(v, dims="control_time", attrs={"units": model.output_units[k],
+                                                                          "long_name": f"model output {k}"})
+        coords = {"time": ("time", self.t, {"units": "s", "long_name": "time (transcription nodes)"}),
+                  "control_time": ("control_time", self.t[:-1],
+                                   {"units": "s", "long_name": "control interval start time"})}
+        ds = xr.Dataset(data, coords=coords)
+        ds.attrs.update(provenance_attrs())
         ds.attrs.update(status=self.status.value, message=self.message, solver=self.solver,
                         transcription=self.transcription, t_final=float(self.t_final),
                         cost=float(self.cost), iterations=int(self.iterations),

@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 
+from singletrack._optional import require
 from singletrack.analysis.doa.polynomial import Poly, PolynomialModel, gram_poly, lie, monomials, neg, padd, peval, pmul
 from singletrack.analysis.doa.region import Region, check_options, grid_area
 from singletrack.analysis.doa.systems import ClosedLoop
@@ -100,7 +101,7 @@ class _SOSProblem:
     """
 
     def __init__(self, fs, domain, n, deg, ldeg, eps, solver):
-        import cvxpy as cp
+        cp = require("cvxpy", "the SOS region-of-attraction certificate")
 
         self.cp, self.fs, self.domain, self.n, self.deg, self.eps, self.solver = (
             cp, tuple(fs), tuple(domain), n, deg, eps, solver)

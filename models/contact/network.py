@@ -31,6 +31,7 @@ from typing import Literal
 import numpy as np
 import scipy.sparse as sp
 
+from singletrack._optional import require
 from singletrack._validate import instance_of, integer, one_of, positive
 from singletrack.errors import ConfigError, ModelError
 from singletrack.models.contact.backends import DEFAULT_TOL, Backend, BackendRegistry, merge_options, solve_qp
@@ -306,7 +307,7 @@ def _clarabel_solver(p: _Problem, o: NetworkOptions) -> _Path:
 
 
 def _cvxpy_solver(p: _Problem, o: NetworkOptions) -> _Path:
-    import cvxpy as cp
+    cp = require("cvxpy", "the network contact solver 'cvxpy'")
 
     n, tol = p.n, o.tol
     W = cp.Variable((n, 2))
@@ -328,7 +329,7 @@ def _clarabel_network(K, gv, glim, tol):
 
     Returns (w (N, 2), iterations, optimal) or None on failure.
     """
-    import clarabel
+    clarabel = require("clarabel", "the network contact solver 'clarabel'")
 
     n = len(glim)
     # scale to O(1): w = sw * w_hat with sw = max glim / max diag K, cost / (max glim * sw)

@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import scipy.sparse as sp
 
+from singletrack._optional import require
 from singletrack.errors import ConfigError, ModelError
 from singletrack.models.contact.backends import Backend, BackendRegistry, solve_qp
 from singletrack.models.contact.cg import pk_cg_box
@@ -228,7 +229,7 @@ def _qp_path(p: TangentialProblem, o: TangentialOptions) -> PathResult:
 # --------------------------------------------------------------------------- socp
 def _socp(C, coupled, glim, vec, total, tol, scalar=False):
     """cvxpy + Clarabel on the disc problem; returns (f, shift, iterations, optimal)."""
-    import cvxpy as cp
+    cp = require("cvxpy", "the tangential contact method 'socp'")
 
     n = len(glim)
     if scalar:

@@ -12,7 +12,9 @@ Dimensions
   matching ``time`` values, so ``ds.phi_b.sel(time=ds.control_time)`` picks
   the true state at control instants.
 
-Data variables on ``time`` (attribute ``units``; ``kind`` says which group)
+Every variable has ``units`` and a readable ``long_name`` (CF-1.10); ``kind`` says which group.
+
+Data variables on ``time``
 
 * every state, by ``model.x`` name (``kind="state"``);
 * every control, by ``model.u`` name, *as applied* after actuator limits
@@ -37,12 +39,16 @@ Data variables on ``control_time``
   put in its info dict (``kind="info"``): int64, bool, float64 or str. A key
   missing (or None) at some call is NaN there, the variable then being float64
   (ints and bools as 0/1), or ``""`` for strings. Non-scalar values (arrays,
-  dicts) are not stored; their keys are listed in ``attrs["info_skipped"]``;
+  dicts) are not stored; their keys are listed in ``attrs["info_skipped"]``.
+  Units: the controller's ``info_units`` mapping (optional attribute) if it
+  names the key; else "1" for flags, counts and strings, "s" for keys ending
+  in ``time``, and "unknown" otherwise;
 * ``controller_wall_time`` (s): wall time of each ``controller.step`` call.
 
 Global attributes (all NetCDF-safe: str, int, float)
 
-``model``, ``controller``, ``t0``, ``t_final`` (requested), ``dt``,
+``Conventions``, ``history``, ``singletrack_version``, ``command_line``
+(`singletrack._provenance.provenance_attrs`), ``model``, ``controller``, ``t0``, ``t_final`` (requested), ``dt``,
 ``control_period``, ``n_steps`` (requested), ``seed``, ``measurement_delay`` (s), ``noise`` (JSON, std by
 name in SI/rad), ``parameters`` (JSON name->value), ``integrator`` (JSON),
 ``actuator_limits`` (JSON name->[lo, hi] for every control), ``clip_counts`` (JSON name->count), ``termination``
@@ -66,6 +72,7 @@ from enum import Enum
 import numpy as np
 import xarray as xr
 
+from singletrack._provenance import provenance_attrs
 from singletrack.mpc.simulation.noise import NoiseDraws
 from singletrack.mpc.simulation.spec import RunSpec
 from singletrack.mpc.simulation.termination import Outcome, finite
@@ -191,10 +198,10 @@ def _trajectory_vars(spec: RunSpec, trace: Trace, K: int) -> dict[str, tuple]:
     data: dict[str, tuple] = {}
     for i, v in enumerate(plant.x):
         data[v.name] = ("time", trace.X[: K + 1, i], {"units": v.unit, "kind": "state",
-                                                      "long_name": v.description or v.name})
+                                                      "long_name": v.description or f"state {v.name}"})
     for i, v in enumerate(plant.u):
         data[v.name] = ("time", trace.U[: K + 1, i], {"units": v.unit, "kind": "control",
-                                                      "long_name": v.description or v.name})
+                                                      "long_name": v.description or f"control {v.name} (applied)"})
     return data
 
 
@@ -216,7 +223,7 @@ def _output_vars(spec: RunSpec, trace: Trace, K: int) -> tuple[dict[str, tuple],
     for name in plant.output_names:
         r, c = h.size_out(name)
         val = np.array(res[name], dtype=float).reshape(r, K + 1, c).transpose(1, 0, 2)  # (r, c*N) blocks -> (N, r, c)
-        attrs = {"units": plant.output_units[name], "kind": "output", "long_name": name}
+        attrs = {"units": plant.output_units[name], "kind": "output", "long_name": f"model output {name}"}
         if undefined:
             val = np.full_like(val, np.nan)
         elif not np.all(np.isfinite(val)):
@@ -234,10 +241,12 @@ def _disturbance_vars(spec: RunSpec, trace: Trace, K: int) -> dict[str, tuple]:
     data: dict[str, tuple] = {}
     if trace.DU is not None:
         for i, v in enumerate(spec.plant.u):
-            data[f"dist_u_{v.name}"] = ("time", trace.DU[: K + 1, i], {"units": v.unit, "kind": "disturbance"})
+            data[f"dist_u_{v.name}"] = ("time", trace.DU[: K + 1, i], {
+                "units": v.unit, "kind": "disturbance", "long_name": f"disturbance added to control {v.name}"})
     if trace.W is not None:
         for i, v in enumerate(spec.plant.x):
-            data[f"dist_x_{v.name}"] = ("time", trace.W[: K + 1, i], {"units": f"{v.unit}/s", "kind": "disturbance"})
+            data[f"dist_x_{v.name}"] = ("time", trace.W[: K + 1, i], {
+                "units": f"{v.unit}/s", "kind": "disturbance", "long_name": f"disturbance added to d{v.name}/dt"})
     return data
 
 
@@ -247,17 +256,39 @@ def _control_grid_vars(spec: RunSpec, trace: Trace, draws: NoiseDraws) -> tuple[
     data: dict[str, tuple] = {}
     for c, (_, name, s) in enumerate(draws.noisy):
         unit = plant.x[name].unit if name in plant.x else plant.output_units[name]
-        data[f"meas_{name}"] = ("control_time", trace.MEAS[:J, c], {"units": unit, "kind": "measurement",
-                                                                     "noise_std": s})
+        data[f"meas_{name}"] = ("control_time", trace.MEAS[:J, c], {
+            "units": unit, "kind": "measurement", "noise_std": s,
+            "long_name": f"measured {name} (noise std {s:g} {unit})"})
     for i, v in enumerate(plant.u):
-        data[f"cmd_{v.name}"] = ("control_time", trace.CMD[:J, i], {"units": v.unit, "kind": "command"})
+        data[f"cmd_{v.name}"] = ("control_time", trace.CMD[:J, i], {
+            "units": v.unit, "kind": "command", "long_name": f"commanded {v.name} (before actuator limits)"})
         if spec.limits is not None:
-            data[f"clipped_{v.name}"] = ("control_time", trace.CLIP[:J, i], {"kind": "clip"})
-    data["controller_wall_time"] = ("control_time", trace.CWALL[:J], {"units": "s", "kind": "wall_time"})
+            data[f"clipped_{v.name}"] = ("control_time", trace.CLIP[:J, i], {
+                "units": "1", "kind": "clip", "long_name": f"command {v.name} clipped by its actuator limit (flag)"})
+    data["controller_wall_time"] = ("control_time", trace.CWALL[:J], {
+        "units": "s", "kind": "wall_time", "long_name": "wall time of the controller call"})
     arrays, skipped = info_arrays(trace.infos)
+    declared = dict(getattr(spec.controller, "info_units", None) or {})
     for key, arr in arrays.items():
-        data[f"info_{key}"] = ("control_time", arr, {"kind": "info"})
+        data[f"info_{key}"] = ("control_time", arr, {"kind": "info", **_info_meta(key, arr, declared)})
     return data, skipped
+
+
+def _info_meta(key: str, arr: np.ndarray, declared: dict) -> dict[str, str]:
+    """``units`` and ``long_name`` of one controller info variable.
+
+    The controller's ``info_units`` mapping wins; flags, counts and strings are
+    dimensionless ("1"); a key ending in ``time`` is in s (the controllers'
+    convention: ``solve_time``); any other float says its unit is undeclared.
+    """
+    name = f"controller info {key!r}"
+    if key in declared:
+        return {"units": str(declared[key]), "long_name": name}
+    if arr.dtype.kind in "biuUS":
+        return {"units": "1", "long_name": name + (" (flag)" if arr.dtype.kind == "b" else "")}
+    if key.endswith("time"):
+        return {"units": "s", "long_name": name}
+    return {"units": "unknown", "long_name": name + " (unit not declared by the controller's info_units)"}
 
 
 def _attributes(spec: RunSpec, trace: Trace, K: int, outcome: Outcome, draws: NoiseDraws,
@@ -267,6 +298,7 @@ def _attributes(spec: RunSpec, trace: Trace, K: int, outcome: Outcome, draws: No
     limits = {n: [float(bounds[0][i]), float(bounds[1][i])] for i, n in enumerate(u_names)} if bounds else {}
     clip_counts = {n: int(trace.CLIP[:J, i].sum()) for i, n in enumerate(u_names)} if bounds else {}
     return {
+        **provenance_attrs(),
         "model": plant.name,
         "controller": type(spec.controller).__name__,
         "t0": spec.t0,
@@ -326,7 +358,7 @@ def build_dataset(spec: RunSpec, trace: Trace, draws: NoiseDraws, outcome: Outco
     ds = xr.Dataset(
         data_vars=data,
         coords={
-            "time": ("time", trace.times[: K + 1], {"units": "s", "long_name": "time"}),
+            "time": ("time", trace.times[: K + 1], {"units": "s", "long_name": "plant (simulation) time"}),
             "control_time": ("control_time", ctimes, {"units": "s", "long_name": "controller call time"}),
         },
         attrs=_attributes(spec, trace, K, outcome, draws, nonfinite_outputs, info_skipped, loop_wall_time),

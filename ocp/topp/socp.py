@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from singletrack._optional import require
 from singletrack.errors import ConfigError
 from singletrack.ocp.topp.compiled import CompiledStages
 from singletrack.ocp.topp.problem import MethodOutput, TOPPProblem
@@ -30,7 +31,7 @@ def solve_socp(problem: TOPPProblem, solver: str = "CLARABEL") -> MethodOutput:
 
     Raises `ConfigError` for a power limit; a failed solve is returned, not raised.
     """
-    import cvxpy as cp
+    cp = require("cvxpy", "TOPP method 'socp'")
 
     comp = CompiledStages.of(problem.stages)
     if comp.power.shape[0]:
