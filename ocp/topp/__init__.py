@@ -57,6 +57,7 @@ discretized problem.
 from singletrack.ocp.topp.compiled import CompiledStages
 from singletrack.ocp.topp.constraints import (
     MU_MAX,
+    TIRE_SETS,
     FrictionEllipse,
     FrictionPolygon,
     G,
@@ -71,6 +72,7 @@ from singletrack.ocp.topp.constraints import (
     point_mass_constraints,
     polygon_shape,
     polygonize,
+    road_tire_peaks,
 )
 from singletrack.ocp.topp.problem import (
     ACTIVE_TOL,
@@ -92,5 +94,6 @@ __all__ = [
     # constraint sets (the former singletrack.ocp.topp_constraints module)
     "StageData", "GridGeometry", "FrictionEllipse", "FrictionPolygon", "LongitudinalLimits", "LeanLimit",
     "SpeedLimit", "PowerLimit", "MotorcycleLimits", "motorcycle_limits", "point_mass_constraints", "polygonize",
-    "polygon_shape", "G", "MU_MAX", "V_MAX", "MAX_STAGES",
+    "polygon_shape", "G", "MU_MAX", "V_MAX", "MAX_STAGES", "TIRE_SETS",
+    "road_tire_peaks",
 ]

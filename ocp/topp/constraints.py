@@ -71,6 +71,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Literal
 
 import numpy as np
@@ -94,6 +95,8 @@ __all__ = [
     "polygon_shape",
     "G",
     "MU_MAX",
+    "TIRE_SETS",
+    "road_tire_peaks",
 ]
 
 #: standard gravity used by the point-mass helpers, m/s^2 (Table 2.1 assumes the same value)
@@ -449,7 +452,8 @@ class MotorcycleLimits:
     Attributes (SI): ``mu_x``, ``mu_y`` (peak force/load ratios), ``a_x_traction``
     (rear-only traction semi-axis), ``a_x_braking`` (both-wheel braking semi-axis),
     ``a_y_max``, ``a_wheelie``, ``a_stoppie`` (negative), ``phi_max`` (rad), ``rho``
-    (steady-turn ratio), ``drag`` (C_d/m, 1/m), ``mass`` (kg), ``g``.
+    (steady-turn ratio), ``drag`` (C_d/m, 1/m), ``mass`` (kg), ``g``, ``tire_set``
+    (which peaks, `TIRE_SETS`).
     """
 
     mu_x: float
@@ -465,6 +469,7 @@ class MotorcycleLimits:
     mass: float
     g: float
     constraints: tuple = field(repr=False, default=())
+    tire_set: str = "table-2-1"
 
 
 def _steady_turn_ratio(params) -> float:
@@ -478,8 +483,27 @@ def _steady_turn_ratio(params) -> float:
     return math.tan(abs(st.phi_b)) * params.g / a_y
 
 
+#: The tire peak sets of `motorcycle_limits`: Table 2.1's force-to-load ratios, or a road tyre
+#: (``params/tires/road.toml``: peak 1.2 on dry asphalt, TRL PPR496).
+TIRE_SETS = ("table-2-1", "road")
+ROAD_TIRE_FILE = Path(__file__).resolve().parents[2] / "params" / "tires" / "road.toml"
+
+
+def road_tire_peaks() -> tuple[float, float]:
+    """``(mu_x, mu_y)`` of the road tyre set, read from `ROAD_TIRE_FILE` (source named there)."""
+    import tomllib
+
+    try:
+        with ROAD_TIRE_FILE.open("rb") as fh:
+            values = tomllib.load(fh)["values"]
+        return float(values["mu_x"]["value"]), float(values["mu_y"]["value"])
+    except (OSError, KeyError, TypeError, ValueError, tomllib.TOMLDecodeError) as exc:
+        raise ConfigError(f"road tire file {ROAD_TIRE_FILE} is unreadable or lacks mu_x/mu_y ({exc})") from exc
+
+
 def motorcycle_limits(params=None, *, mu_scale: float = 1.0, phi_max: float | None = None,
-                      power: float | None = None, drag: bool = True, rho: float | None = None) -> MotorcycleLimits:
+                      power: float | None = None, drag: bool = True, rho: float | None = None,
+                      tire_set: str = "table-2-1") -> MotorcycleLimits:
     """Derive the g-g-v limits of the Ch.2 motorcycle from Table 2.1 (module docstring).
 
     Parameters
@@ -487,7 +511,7 @@ def motorcycle_limits(params=None, *, mu_scale: float = 1.0, phi_max: float | No
     params : MotorcycleParams, optional
         Default ``load_params("motorcycle")``.
     mu_scale : float
-        Road-friction factor on both tire peaks (1: the tire of Table 2.1).
+        Road-friction factor on both tire peaks (1: the tire set as given).
     phi_max : float, optional
         Geometric lean limit, rad; default the tire-limited ``atan(rho mu_y)``.
     power : float, optional
@@ -496,6 +520,11 @@ def motorcycle_limits(params=None, *, mu_scale: float = 1.0, phi_max: float | No
         Include aerodynamic drag ``C_d v^2`` (C_d assumed in the TOML).
     rho : float, optional
         Steady-turn ratio; default measured with `steady_turn` (builds the model, ~1 s).
+    tire_set : {"table-2-1", "road"}
+        Peak force-to-load ratios: Table 2.1's (``mu_x = 2.594``, ``mu_y = 1.575``,
+        module docstring step 1) or a road tyre on dry asphalt (1.2 and 1.2,
+        `road_tire_peaks`; TRL PPR496). The rest of Table 2.1 (mass, geometry,
+        drag) is used by both.
 
     Returns
     -------
@@ -507,8 +536,11 @@ def motorcycle_limits(params=None, *, mu_scale: float = 1.0, phi_max: float | No
     p = params if params is not None else load_params("motorcycle")
     positive("mu_scale", mu_scale)
     g, m, l, l_b, h = p.g, p.m, p.l, p.l_b, p.h_b
-    mu_x = mu_scale * p.k_lambda * p.lambda_sm / p.F_z_nominal
-    mu_y = mu_scale * p.k_gamma * math.tan(p.lambda_gm) / p.F_z_nominal
+    if one_of("tire_set", tire_set, TIRE_SETS) == "road":
+        peak_x, peak_y = road_tire_peaks()
+    else:
+        peak_x, peak_y = p.k_lambda * p.lambda_sm / p.F_z_nominal, p.k_gamma * math.tan(p.lambda_gm) / p.F_z_nominal
+    mu_x, mu_y = mu_scale * peak_x, mu_scale * peak_y
     _check_mu("mu_scale", mu_scale, max(mu_x, mu_y), f"tire peaks mu_x = {mu_x:.6g}, mu_y = {mu_y:.6g}; largest")
     a_brake = mu_x * g
     a_trac = mu_x * g if l <= mu_x * h else min(mu_x * g * (l - l_b) / (l - mu_x * h), mu_x * g)
@@ -523,4 +555,5 @@ def motorcycle_limits(params=None, *, mu_scale: float = 1.0, phi_max: float | No
             LeanLimit(phi, g, rho_v, name="lean")]
     if power is not None:
         cons.append(PowerLimit(power, m, c, name="power"))
-    return MotorcycleLimits(mu_x, mu_y, a_trac, a_brake, a_y, a_wheelie, a_stoppie, phi, rho_v, c, m, g, tuple(cons))
+    return MotorcycleLimits(mu_x, mu_y, a_trac, a_brake, a_y, a_wheelie, a_stoppie, phi, rho_v, c, m, g, tuple(cons),
+                            tire_set=tire_set)
