@@ -29,7 +29,7 @@ ACTIVE_TOL = 1e-6
 V_MAX = 200.0
 
 #: Largest number of stages N: the reachability solve peaks at about 1 kB per stage
-#: (RSS measured at N = 1e5 and 4e5, `ocp/topp` tests), so 1e6 stages need about 1 GB.
+#: (peak RSS growth measured at N = 1e5 and 4e5 on the eight, issue 18), so 1e6 stages need about 1 GB.
 MAX_STAGES = 1_000_000
 
 
