@@ -15,7 +15,8 @@ whipple      eigenvalues and critical speeds of the Meijaard 2007 benchmark bicy
 
 Every command that produces results takes ``--out DIR`` (default ``results/<command>``)
 and writes its data as NetCDF, its figures as PNG and a ``summary.json``.
-Bad arguments print one line and exit with status 2.
+Bad arguments print one line and exit with status 2; a filesystem fault (``--out`` a file,
+read-only, full, ...) or too little memory prints one line and exits with status 1.
 
 Each command is a module of this package with ``NAME``, ``HELP``, ``DESCRIPTION``,
 ``add_arguments(parser)`` and ``run(args) -> exit status``.  A module imports only
@@ -42,6 +43,7 @@ from singletrack.cli import (
     whipple,
 )
 from singletrack.cli.arguments import Parser
+from singletrack.cli.faults import check_out, os_error_line, release_failed_netcdf
 from singletrack.errors import SingletrackError
 
 __all__ = ["main", "build_parser", "COMMANDS"]
@@ -69,6 +71,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
+    out = getattr(args, "out", None)
+    if out is not None:
+        try:
+            check_out(out)  # before any work: a 50 s run must not fail at its first write
+        except SingletrackError as exc:
+            print(f"singletrack {args.command}: error: {exc}", file=sys.stderr)
+            return 1
     try:
         return args.handler(args)
     except SingletrackError as exc:
@@ -77,3 +86,11 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # output piped into head & co.
         sys.stderr.close()
         return 0
+    except OSError as exc:  # a fault of the file system under --out (full, read-only, removed, ...)
+        release_failed_netcdf(exc)  # else h5netcdf closes again in __del__: a segfault
+        print(f"singletrack {args.command}: error: {os_error_line(exc, out)}", file=sys.stderr)
+        return 1
+    except MemoryError:
+        print(f"singletrack {args.command}: error: out of memory; accepted: smaller sizes (see --help)",
+              file=sys.stderr)
+        return 1

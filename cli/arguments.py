@@ -41,24 +41,37 @@ def _number_type(option: str, convert: Callable[[str], object], check: Callable[
     return parse
 
 
-def positive(option: str, unit: str = "") -> Callable[[str], float]:
-    """Type of an option taking a finite number > 0 (``unit`` only labels the message)."""
-    return _number_type(option, float, _validate.positive, unit=unit)
+def _bounded(check: Callable[..., float], lower: float, closed_low: bool) -> Callable[..., float]:
+    """``check`` when there is no ``maximum``, else `_validate.in_range` from ``lower`` to it."""
+
+    def bounded(option, value, *, unit="", maximum=None):
+        if maximum is None:
+            return check(option, value, unit=unit)
+        return _validate.in_range(option, value, lower, maximum, unit=unit, closed=(closed_low, True))
+
+    return bounded
 
 
-def nonnegative(option: str, unit: str = "") -> Callable[[str], float]:
-    """Type of an option taking a finite number >= 0."""
-    return _number_type(option, float, _validate.nonnegative, unit=unit)
+def positive(option: str, unit: str = "", maximum: float | None = None) -> Callable[[str], float]:
+    """Type of an option taking a finite number > 0, at most ``maximum`` when given (``unit`` labels the message)."""
+    return _number_type(option, float, _bounded(_validate.positive, 0.0, False), unit=unit, maximum=maximum)
 
 
-def finite(option: str, unit: str = "") -> Callable[[str], float]:
-    """Type of an option taking any finite number."""
-    return _number_type(option, float, _validate.finite, unit=unit)
+def nonnegative(option: str, unit: str = "", maximum: float | None = None) -> Callable[[str], float]:
+    """Type of an option taking a finite number >= 0, at most ``maximum`` when given."""
+    return _number_type(option, float, _bounded(_validate.nonnegative, 0.0, True), unit=unit, maximum=maximum)
 
 
-def integer(option: str, minimum: int | None = None) -> Callable[[str], int]:
-    """Type of an option taking an integer, at least ``minimum`` when given."""
-    return _number_type(option, int, _validate.integer, minimum=minimum)
+def finite(option: str, unit: str = "", bound: float | None = None) -> Callable[[str], float]:
+    """Type of an option taking any finite number, of magnitude at most ``bound`` when given."""
+    if bound is None:
+        return _number_type(option, float, _validate.finite, unit=unit)
+    return _number_type(option, float, _validate.in_range, lower=-bound, upper=bound, unit=unit)
+
+
+def integer(option: str, minimum: int | None = None, maximum: int | None = None) -> Callable[[str], int]:
+    """Type of an option taking an integer in ``[minimum, maximum]`` (each end when given)."""
+    return _number_type(option, int, _validate.integer, minimum=minimum, maximum=maximum)
 
 
 def add_out(parser: argparse.ArgumentParser, default: str | None, shown: str | None = None) -> None:

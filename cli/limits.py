@@ -1,0 +1,50 @@
+"""Upper bounds of the CLI's size and magnitude options, each with the reason it has that value.
+
+The bounds are the model's range of validity or what fits in memory and time; they
+are named in each option's ``--help`` and in the one-line message that rejects a value.
+Only the standard library is imported here (``--help`` stays fast).
+"""
+
+from __future__ import annotations
+
+__all__ = ["MAX_SPEED", "MAX_STEPS", "MAX_TIME", "MAX_GRID", "MAX_MU", "MAX_ITER", "MAX_SEED", "MAX_MESH",
+           "MAX_DEGREE", "MAX_POLYGON", "MAX_GAIN", "MAX_FORCE", "MAX_WALL", "MAX_CORRIDOR", "MAX_V_SWEEP"]
+
+#: Speeds, m/s. The Ch.2 motorcycle (piecewise tires) has a straight-running steady state up
+#: to 84.5 m/s and none above (bisection of `SteerStepController`, docs in the report of issue
+#: 18); 80 m/s = 288 km/h is also above the top speed of the Table 2.1 machine's class.
+MAX_SPEED = 80.0
+#: Plant steps t_final/dt of one simulation: the trajectory holds ~60 float64 variables per
+#: step (480 B), so 2e6 steps are ~1 GB of results before the figures are drawn.
+MAX_STEPS = 2_000_000
+#: Simulated time, s: one hour is 120 laps of the "8" and 720 000 steps at the default 5 ms.
+MAX_TIME = 3600.0
+#: TOPP stages: the solvers hold O(N) arrays, but the SOCP has ~10 N variables and toppra a
+#: K-gon per stage; 100 000 stages are a 1 cm grid on the 1 km paths of the catalogue.
+MAX_GRID = 100_000
+#: Friction coefficient (point mass) or factor on Table 2.1's peaks: no tire-road pair reaches 3
+#: (racing slicks on dry asphalt ~1.7); above it the lap time goes to 0 and means nothing.
+MAX_MU = 3.0
+#: Solver iterations: Ipopt converges in tens to a few thousand; 100 000 is days of wall time.
+MAX_ITER = 100_000
+#: Noise seeds: numpy's legacy 32-bit range, so a seed means the same in every generator.
+MAX_SEED = 2**32 - 1
+#: Collocation mesh intervals and Radau degree: 5 000 intervals of degree 9 are ~1e6 NLP
+#: variables, the size Ipopt with MUMPS handles in the machine's memory.
+MAX_MESH = 5_000
+MAX_DEGREE = 9
+#: Sides of toppra's friction polygon.
+MAX_POLYGON = 1024
+#: Sliding-mode gains K and lambda of (3.9): 1000 is 50x the dissertation's K = 20; above it the
+#: closed loop is so stiff that the sampling integrator's fixed step cannot resolve it.
+MAX_GAIN = 1000.0
+#: Contact forces |F_fx|, |F_fy|, N: the beam-spring tire of Table 4.1 carries F_z = 267 N, so
+#: a tangential force above mu F_z < 1000 N slides everywhere and the figures are empty.
+MAX_FORCE = 1000.0
+#: Wall-clock budget of one compare run, s (one day).
+MAX_WALL = 86_400.0
+#: Corridor half width of the maneuvers, m: the catalogue's paths are tens of metres across.
+MAX_CORRIDOR = 50.0
+#: Largest speed of the Whipple eigenvalue sweep, m/s (the benchmark is a linear model near upright;
+#: at 100 m/s the weave eigenvalues are far outside the figure's +-10 1/s).
+MAX_V_SWEEP = 100.0
