@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from singletrack.cli import limits as lim
 from singletrack.cli.arguments import add_out, integer, positive
 
 NAME = "compare"
@@ -26,14 +27,17 @@ def add_arguments(parser):
     parser.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS,
                         help="controllers to compare (default: all three)")
     parser.add_argument("--no-robustness", action="store_true", help="skip the robustness set")
-    parser.add_argument("--t-final", type=positive("--t-final", "s"), default=None, metavar="S",
-                        help="simulated time of the nominal runs, s (default: the scenario's, 6 s with --quick)")
-    parser.add_argument("--robustness-t-final", type=positive("--robustness-t-final", "s"), default=None,
-                        metavar="S", help="simulated time of the robustness runs, s (default: one reference "
-                                          "period, at most the nominal time)")
-    parser.add_argument("--max-run-wall", type=positive("--max-run-wall", "s"), default=None, metavar="S",
-                        help="wall-clock budget per run, s; a run past it is stopped and counted as failed")
-    parser.add_argument("--seed", type=integer("--seed", minimum=0), default=0,
+    parser.add_argument("--t-final", type=positive("--t-final", "s", lim.MAX_TIME), default=None, metavar="S",
+                        help=f"simulated time of the nominal runs, s, at most {lim.MAX_TIME:g} (default: the "
+                             "scenario's, 6 s with --quick)")
+    parser.add_argument("--robustness-t-final", type=positive("--robustness-t-final", "s", lim.MAX_TIME),
+                        default=None, metavar="S",
+                        help=f"simulated time of the robustness runs, s, at most {lim.MAX_TIME:g}; not with "
+                             "--no-robustness (default: one reference period, at most the nominal time)")
+    parser.add_argument("--max-run-wall", type=positive("--max-run-wall", "s", lim.MAX_WALL), default=None,
+                        metavar="S", help=f"wall-clock budget per run, s, at most {lim.MAX_WALL:g}; a run past it "
+                                          "is stopped and counted as failed")
+    parser.add_argument("--seed", type=integer("--seed", 0, lim.MAX_SEED), default=0,
                         help="noise seed of every run (default: %(default)s)")
     add_out(parser, None, "results/compare, results/demo with --quick")
     return parser
@@ -42,6 +46,12 @@ def add_arguments(parser):
 def run(args) -> int:
     """Run the comparison (`singletrack.analysis.compare.run_compare`), print the outcomes; exit status 0."""
     from dataclasses import replace
+
+    from singletrack.errors import ConfigError
+
+    if args.no_robustness and args.robustness_t_final is not None:
+        raise ConfigError(f"--robustness-t-final = {args.robustness_t_final!r} s with --no-robustness: there are no "
+                          "robustness runs; accepted: one of the two")
 
     from singletrack.analysis.compare import CompareOptions, quick_options, run_compare
     from singletrack.analysis.compare_report import summary_lines

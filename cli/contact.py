@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from singletrack.cli import limits as lim
 from singletrack.cli.arguments import add_out, finite
 
 NAME = "contact"
@@ -15,8 +16,10 @@ BENDING_SIGNS = ("printed", "restoring")
 
 def add_arguments(parser):
     """The options of ``singletrack contact``; returns ``parser``."""
-    parser.add_argument("--fx", type=finite("--fx", "N"), nargs="+", default=list(FORCES), help="F_fx values, N")
-    parser.add_argument("--fy", type=finite("--fy", "N"), nargs="+", default=list(FORCES), help="F_fy values, N")
+    parser.add_argument("--fx", type=finite("--fx", "N", lim.MAX_FORCE), nargs="+", default=list(FORCES),
+                        help=f"F_fx values, N, |F| at most {lim.MAX_FORCE:g}")
+    parser.add_argument("--fy", type=finite("--fy", "N", lim.MAX_FORCE), nargs="+", default=list(FORCES),
+                        help=f"F_fy values, N, |F| at most {lim.MAX_FORCE:g}")
     parser.add_argument("--bending-sign", dest="bending_sign", choices=BENDING_SIGNS, default="printed",
                         help="sign of the bending force (4.12): as printed, or restoring (docs/errata.md)")
     add_out(parser, "results/contact")

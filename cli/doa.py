@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from singletrack.cli import limits as lim
 from singletrack.cli.arguments import add_out, positive
 
 NAME = "doa"
@@ -17,8 +18,10 @@ def add_arguments(parser):
     """The options of ``singletrack doa``; returns ``parser``."""
     parser.add_argument("--system", choices=SYSTEMS, required=True)
     parser.add_argument("--method", choices=METHODS, default="sampling")
-    parser.add_argument("--K", type=positive("--K"), default=20.0, help="SMC gain of (3.9)")
-    parser.add_argument("--lam", type=positive("--lam"), default=1.0, help="SMC surface slope of (3.9)")
+    parser.add_argument("--K", type=positive("--K", "", lim.MAX_GAIN), default=20.0,
+                        help=f"SMC gain of (3.9), at most {lim.MAX_GAIN:g}")
+    parser.add_argument("--lam", type=positive("--lam", "", lim.MAX_GAIN), default=1.0,
+                        help=f"SMC surface slope of (3.9), at most {lim.MAX_GAIN:g}")
     add_out(parser, "results/doa")
     return parser
 

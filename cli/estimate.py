@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from singletrack.cli import limits as lim
 from singletrack.cli.arguments import add_out, integer
 
 NAME = "estimate"
@@ -19,7 +20,7 @@ def add_arguments(parser):
     parser.add_argument("--style", choices=STYLES, default="mild", help="rider trunk motion")
     parser.add_argument("--bias-model", dest="bias_model", choices=["on", "off"], default="on",
                         help="random-walk gyro bias states (5.15) in the filter (default: %(default)s)")
-    parser.add_argument("--seed", type=integer("--seed", minimum=0), default=0,
+    parser.add_argument("--seed", type=integer("--seed", 0, lim.MAX_SEED), default=0,
                         help="ride and noise seed (default: %(default)s)")
     add_out(parser, "results/estimate")
     return parser

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from singletrack.cli import limits as lim
 from singletrack.cli.arguments import integer, positive
 
 NAME = "maneuver"
@@ -26,11 +27,14 @@ def add_arguments(parser):
     parser.add_argument("--solver", default=d["solver"], choices=("ipopt", "fatrop", "sqpmethod"))
     parser.add_argument("--transcription", default=d["transcription"],
                         choices=("radau", "hermite-simpson", "multiple-shooting"))
-    parser.add_argument("-N", type=integer("-N"), default=d["N"], help="mesh intervals")
-    parser.add_argument("--degree", type=integer("--degree"), default=d["degree"], help="Radau degree")
-    parser.add_argument("--corridor", type=positive("--corridor", "m"), default=d["corridor"],
-                        help="half width w, m")
-    parser.add_argument("--max-iter", type=integer("--max-iter"), default=d["max_iter"])
+    parser.add_argument("-N", type=integer("-N", 2, lim.MAX_MESH), default=d["N"],
+                        help=f"mesh intervals, 2 to {lim.MAX_MESH}")
+    parser.add_argument("--degree", type=integer("--degree", 1, lim.MAX_DEGREE), default=d["degree"],
+                        help=f"Radau degree, 1 to {lim.MAX_DEGREE}")
+    parser.add_argument("--corridor", type=positive("--corridor", "m", lim.MAX_CORRIDOR), default=d["corridor"],
+                        help=f"half width w, m, at most {lim.MAX_CORRIDOR:g}")
+    parser.add_argument("--max-iter", type=integer("--max-iter", 1, lim.MAX_ITER), default=d["max_iter"],
+                        help=f"solver iterations, 1 to {lim.MAX_ITER}")
     parser.add_argument("--no-refine", action="store_true", help="no automatic mesh refinement")
     parser.add_argument("--formulation", default=d["formulation"], choices=("spatial", "time"),
                         help="independent variable of the laps: the curve parameter (curvilinear coordinates) "
@@ -42,11 +46,13 @@ def add_arguments(parser):
     parser.add_argument("--guess", default=d["guess"], choices=GUESSES,
                         help="initial guess: constant speed, point-mass TOPP profile, or a closed-loop lap of the "
                              "path-following NMPC (laptime maneuvers; ~30-60 s of simulation)")
-    parser.add_argument("--guess-noise", default="dissertation", choices=("dissertation", "none"),
-                        help="measurement noise of the NMPC lap of --guess nmpc (Sec. 2.6.3, seed 0, or none)")
-    parser.add_argument("--nmpc-slip-max", type=positive("--nmpc-slip-max"), default=None,
-                        help="slip-ratio limit |lambda_fs|, |lambda_rs| of that NMPC (default NMPCLimits: 0.1; "
-                             "0.03 keeps the plant's normal loads positive on agile-eight)")
+    parser.add_argument("--guess-noise", default=None, choices=("dissertation", "none"),
+                        help="measurement noise of the NMPC lap of --guess nmpc (Sec. 2.6.3, seed 0, or none; default: "
+                             "dissertation); only with --guess nmpc")
+    parser.add_argument("--nmpc-slip-max", type=positive("--nmpc-slip-max", "", 0.999), default=None,
+                        help="slip-ratio limit |lambda_fs|, |lambda_rs| < 1 (a locked wheel) of that NMPC (default "
+                             "NMPCLimits: 0.1; 0.03 keeps the plant's normal loads positive on agile-eight); only "
+                             "with --guess nmpc")
     return parser
 
 
@@ -55,6 +61,12 @@ def run(args) -> int:
 
     Exit status 0 when the OCP solved, 1 otherwise.
     """
+    from singletrack.errors import ConfigError
+
+    for option, value in (("--guess-noise", args.guess_noise), ("--nmpc-slip-max", args.nmpc_slip_max)):
+        if value is not None and args.guess != "nmpc":
+            raise ConfigError(f"{option} = {value!r} with --guess = {args.guess!r}: it sets the NMPC lap of --guess "
+                              "nmpc; accepted: --guess nmpc")
     from singletrack.analysis.maneuver_report import solve_maneuver
     from singletrack.ocp.maneuvers import ManeuverOptions
 

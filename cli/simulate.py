@@ -6,7 +6,8 @@ import math
 import sys
 import time
 
-from singletrack.cli.arguments import add_out, finite, integer, positive
+from singletrack.cli import limits as lim
+from singletrack.cli.arguments import add_out, finite, integer, nonnegative, positive
 
 NAME = "simulate"
 HELP = "steer-step entry into a steady turn (Ch.2 motorcycle)"
@@ -25,33 +26,54 @@ def add_arguments(parser):
                         help="tire law of the plant (default: %(default)s)")
     parser.add_argument("--steer-step", type=finite("--steer-step"), default=0.05, metavar="SIGMA",
                         help="final sigma = l/R, |SIGMA| < 0.6 (default: %(default)s, R = 27 m)")
-    parser.add_argument("--speed", type=positive("--speed", "m/s"), default=12.0, metavar="M_PER_S",
-                        help="running speed v_rx, m/s (default: %(default)s)")
-    parser.add_argument("--t-final", type=positive("--t-final", "s"), default=18.0, metavar="S",
-                        help="simulated time, s (default: %(default)s)")
-    parser.add_argument("--t-step", type=finite("--t-step", "s"), default=1.0, metavar="S",
-                        help="start of the steer ramp, s")
-    parser.add_argument("--ramp", type=positive("--ramp", "s"), default=1.0, metavar="S",
+    parser.add_argument("--speed", type=positive("--speed", "m/s", lim.MAX_SPEED), default=12.0,
+                        metavar="M_PER_S", help=f"running speed v_rx, m/s, at most {lim.MAX_SPEED:g} (straight running "
+                                                "exists to 84.5 m/s; a steady turn at --steer-step needs less; "
+                                                "default: %(default)s)")
+    parser.add_argument("--t-final", type=positive("--t-final", "s", lim.MAX_TIME), default=18.0, metavar="S",
+                        help=f"simulated time, s, at most {lim.MAX_TIME:g} and {lim.MAX_STEPS} steps of --dt "
+                             "(default: %(default)s)")
+    parser.add_argument("--t-step", type=nonnegative("--t-step", "s", lim.MAX_TIME), default=1.0, metavar="S",
+                        help="start of the steer ramp, s, before --t-final")
+    parser.add_argument("--ramp", type=positive("--ramp", "s", lim.MAX_TIME), default=1.0, metavar="S",
                         help="steer ramp duration, s")
-    parser.add_argument("--dt", type=positive("--dt", "s"), default=0.005, metavar="S", help="plant step, s")
-    parser.add_argument("--control-period", type=positive("--control-period", "s"), default=0.02, metavar="S",
-                        help="sample-and-hold period, s (default: %(default)s = 50 Hz)")
+    parser.add_argument("--dt", type=positive("--dt", "s", 0.1), default=0.005, metavar="S",
+                        help="plant step, s, at most 0.1 (5 default control periods)")
+    parser.add_argument("--control-period", type=positive("--control-period", "s", 1.0), default=0.02, metavar="S",
+                        help="sample-and-hold period, s, at most 1 (default: %(default)s = 50 Hz)")
     parser.add_argument("--no-stabilize", action="store_true",
                         help="pure open-loop feed-forward (the motorcycle capsizes: roll is unstable)")
     parser.add_argument("--noise", action="store_true", help="add the measurement noise of section 2.6.3")
-    parser.add_argument("--seed", type=integer("--seed", minimum=0), default=0,
+    parser.add_argument("--seed", type=integer("--seed", 0, lim.MAX_SEED), default=0,
                         help="noise seed (default: %(default)s)")
     add_out(parser, "results/simulate")
     return parser
 
 
+def check(args) -> None:
+    """The checks across options, before any import of numerics: raises `ConfigError` naming both options."""
+    from singletrack.errors import ConfigError
+
+    steps = args.t_final / args.dt
+    if steps > lim.MAX_STEPS:
+        raise ConfigError(f"--t-final / --dt = {args.t_final!r} s / {args.dt!r} s = {steps:.3g} steps; "
+                          f"accepted: at most {lim.MAX_STEPS} (memory of the trajectory)")
+    if args.t_step >= args.t_final:
+        raise ConfigError(f"--t-step = {args.t_step!r} s with --t-final = {args.t_final!r} s: the steer ramp would "
+                          "never start; accepted: --t-step < --t-final")
+    if args.control_period > args.t_final:
+        raise ConfigError(f"--control-period = {args.control_period!r} s with --t-final = {args.t_final!r} s; "
+                          "accepted: --control-period <= --t-final")
+
+
 def run(args) -> int:
     """Simulate, write ``simulation.nc``, three figures and ``summary.json``, print one line; exit status 0."""
+    check(args)
     import numpy as np
 
     from singletrack.analysis.io import save_dataset, save_json
     from singletrack.analysis.plots import plot_timeseries, plot_xy
-    from singletrack.errors import ConfigError
+    from singletrack.errors import ConfigError, SolverError
     from singletrack.models import IntegratorOptions, motorcycle
     from singletrack.mpc import MeasurementNoise, SteerStepController, SteerStepOptions, simulate
     from singletrack.mpc.simulation import roll_limit
@@ -64,7 +86,11 @@ def run(args) -> int:
     plant = motorcycle(tire=args.tire)
     options = SteerStepOptions(v_rx=args.speed, sigma_step=args.steer_step, t_step=args.t_step,
                                ramp_time=args.ramp, stabilize=not args.no_stabilize)
-    controller = SteerStepController(plant, options)
+    try:
+        controller = SteerStepController(plant, options)
+    except SolverError as exc:  # no steady turn of the family at this speed (lateral load beyond the tires)
+        raise ConfigError(f"--speed = {args.speed!r} m/s with --steer-step = {args.steer_step!r}: no steady turn "
+                          f"({exc}); accepted: a lower speed or a smaller steer step") from None
     x0 = controller.turns[0].state
     noise = MeasurementNoise.dissertation(plant) if args.noise else None
     ds = simulate(plant, controller, x0, args.t_final, args.dt, control_period=args.control_period, noise=noise,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from singletrack.cli import limits as lim
 from singletrack.cli.arguments import add_out, integer, nonnegative, positive
 
 NAME = "topp"
@@ -18,19 +19,19 @@ def add_arguments(parser):
     """The options of ``singletrack topp``; returns ``parser``."""
     parser.add_argument("--path", choices=PATHS, default="eight", help="path (default: %(default)s)")
     parser.add_argument("--model", choices=MODELS, default="point-mass", help="vehicle limits (default: %(default)s)")
-    parser.add_argument("--mu", type=positive("--mu"), default=None, metavar="MU",
-                        help="point-mass friction coefficient (default 1) or motorcycle road-friction factor on "
-                             "the Table 2.1 tire peaks (default 1)")
-    parser.add_argument("--grid", type=integer("--grid"), default=1000, metavar="N",
-                        help="number of stages (default: %(default)s)")
-    parser.add_argument("--start-speed", type=nonnegative("--start-speed", "m/s"), default=0.0, metavar="V0",
-                        help="m/s (default: rest)")
-    parser.add_argument("--end-speed", type=nonnegative("--end-speed", "m/s"), default=0.0, metavar="V1",
-                        help="m/s (default: rest)")
+    parser.add_argument("--mu", type=positive("--mu", "", lim.MAX_MU), default=None, metavar="MU",
+                        help=f"point-mass friction coefficient (default 1) or motorcycle road-friction factor on "
+                             f"the Table 2.1 tire peaks (default 1); at most {lim.MAX_MU:g}")
+    parser.add_argument("--grid", type=integer("--grid", 2, lim.MAX_GRID), default=1000, metavar="N",
+                        help=f"number of stages, 2 to {lim.MAX_GRID} (default: %(default)s)")
+    parser.add_argument("--start-speed", type=nonnegative("--start-speed", "m/s", lim.MAX_SPEED), default=None,
+                        metavar="V0", help=f"m/s, at most {lim.MAX_SPEED:g}; not with --periodic (default: rest)")
+    parser.add_argument("--end-speed", type=nonnegative("--end-speed", "m/s", lim.MAX_SPEED), default=None,
+                        metavar="V1", help=f"m/s, at most {lim.MAX_SPEED:g}; not with --periodic (default: rest)")
     parser.add_argument("--periodic", action="store_true", help="flying lap v(0) = v(L) (closed paths)")
     parser.add_argument("--method", choices=METHODS, default="reachability", help="solver (default: %(default)s)")
-    parser.add_argument("--polygon-sides", type=integer("--polygon-sides"), default=16, metavar="K",
-                        help="toppra's K-gon (default: 16)")
+    parser.add_argument("--polygon-sides", type=integer("--polygon-sides", 3, lim.MAX_POLYGON), default=16,
+                        metavar="K", help=f"toppra's K-gon, 3 to {lim.MAX_POLYGON} (default: 16)")
     add_out(parser, "results/topp")
     return parser
 
@@ -40,12 +41,18 @@ def run(args) -> int:
 
     Exit status 0 if optimal, 1 if infeasible or failed; bad options raise `ConfigError` (status 2).
     """
+    from singletrack.errors import ConfigError
+
+    for option, value in (("--start-speed", args.start_speed), ("--end-speed", args.end_speed)):
+        if args.periodic and value is not None:
+            raise ConfigError(f"{option} = {value!r} m/s with --periodic: a flying lap has v(0) = v(L) free; "
+                              f"accepted: one of the two")
     from singletrack.analysis.topp_report import run_topp
     from singletrack.status import SolveStatus
 
     out = args.out
-    prof, result = run_topp(args.path, args.model, mu=args.mu, grid=args.grid, start_speed=args.start_speed,
-                            end_speed=args.end_speed, periodic=args.periodic, method=args.method,
+    prof, result = run_topp(args.path, args.model, mu=args.mu, grid=args.grid, start_speed=args.start_speed or 0.0,
+                            end_speed=args.end_speed or 0.0, periodic=args.periodic, method=args.method,
                             polygon_sides=args.polygon_sides, out=out)
     where = "" if prof.infeasible_index is None else f" (first infeasible grid point {prof.infeasible_index})"
     print(f"topp {args.path} {args.model} {prof.method} N={result['grid']}: {prof.status.value}{where}; "

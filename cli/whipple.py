@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from singletrack.cli import limits as lim
 from singletrack.cli.arguments import add_out, positive
 
 NAME = "whipple"
@@ -11,8 +12,9 @@ DESCRIPTION = None
 
 def add_arguments(parser):
     """The options of ``singletrack whipple``; returns ``parser``."""
-    parser.add_argument("--v-max", type=positive("--v-max", "m/s"), default=10.0, metavar="M_PER_S",
-                        help="largest speed of the eigenvalue sweep, m/s")
+    parser.add_argument("--v-max", type=positive("--v-max", "m/s", lim.MAX_V_SWEEP), default=10.0,
+                        metavar="M_PER_S", help=f"largest speed of the eigenvalue sweep, m/s, at most "
+                                                f"{lim.MAX_V_SWEEP:g}")
     add_out(parser, "results/whipple")
     return parser
 
