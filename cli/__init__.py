@@ -14,7 +14,9 @@ params       print a parameter set with units and sources
 whipple      eigenvalues and critical speeds of the Meijaard 2007 benchmark bicycle
 
 Every command that produces results takes ``--out DIR`` (default ``results/<command>``)
-and writes its data as NetCDF, its figures as PNG and a ``summary.json``.
+and writes its data as NetCDF, its figures as PNG and a ``summary.json`` whose ``run``
+record holds the command line, exit status, outcome, wall time, versions and git commit.
+``-q/--quiet`` silences the printed report and the progress bars.
 Bad arguments print one line and exit with status 2; a filesystem fault (``--out`` a file,
 read-only, full, ...) or too little memory prints one line and exits with status 1.
 
@@ -28,7 +30,11 @@ them (casadi, numpy, scipy, xarray, matplotlib).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import time
+from contextlib import redirect_stdout
+from pathlib import Path
 
 from singletrack.cli import (
     closed_loop,
@@ -56,6 +62,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``singletrack`` command (each subcommand's handler in ``handler``)."""
     parser = Parser(prog="singletrack", description=__doc__.split("\n\n")[0],
                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("-q", "--quiet", action="store_true", help="print only errors (no report, no progress)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     for command in COMMANDS:
         p = sub.add_parser(command.NAME, help=command.HELP, description=command.DESCRIPTION)
@@ -78,8 +85,20 @@ def main(argv: list[str] | None = None) -> int:
         except SingletrackError as exc:
             print(f"singletrack {args.command}: error: {exc}", file=sys.stderr)
             return 1
+    argv = sys.argv[1:] if argv is None else list(argv)
+    t0 = time.perf_counter()
     try:
-        return args.handler(args)
+        if args.quiet:
+            with open(os.devnull, "w") as devnull, redirect_stdout(devnull):
+                status = args.handler(args)
+        else:
+            status = args.handler(args)
+        out = getattr(args, "out", None)  # a handler may resolve its default folder into args.out
+        if out is not None and Path(out).is_dir():
+            from singletrack.cli.summary import run_record, write_summary
+
+            write_summary(Path(out), run_record(argv, status, time.perf_counter() - t0))
+        return status
     except SingletrackError as exc:
         print(f"singletrack {args.command}: error: {exc}", file=sys.stderr)
         return 2

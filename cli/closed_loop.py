@@ -51,10 +51,11 @@ def run(args) -> int:
     from singletrack.analysis.scenarios import run_scenario
     from singletrack.errors import SolverError
 
-    out = args.out or Path("results") / "closed-loop" / args.scenario
+    out = args.out = args.out or Path("results") / "closed-loop" / args.scenario
+    progress = sys.stderr.isatty() and not getattr(args, "quiet", False)
     try:
         result = run_scenario(args.scenario, args.controller, out=out, seed=args.seed, t_final=args.t_final,
-                              beta_2=args.beta2, v0=args.v0, variant=args.variant, progress=sys.stderr.isatty())
+                              beta_2=args.beta2, v0=args.v0, variant=args.variant, progress=progress)
     except SolverError as exc:
         if args.v0 is None or "steady_turn" not in str(exc):
             raise

@@ -56,7 +56,7 @@ def run(args) -> int:
     from singletrack.analysis.compare import CompareOptions, quick_options, run_compare
     from singletrack.analysis.compare_report import summary_lines
 
-    out = args.out or Path("results") / ("demo" if args.quick else "compare")
+    out = args.out = args.out or Path("results") / ("demo" if args.quick else "compare")
     t0 = time.perf_counter()
     options = quick_options() if args.quick else CompareOptions()
     options = replace(options, t_final=args.t_final if args.t_final is not None else options.t_final,

@@ -93,8 +93,9 @@ def run(args) -> int:
                           f"({exc}); accepted: a lower speed or a smaller steer step") from None
     x0 = controller.turns[0].state
     noise = MeasurementNoise.dissertation(plant) if args.noise else None
+    progress = sys.stderr.isatty() and not getattr(args, "quiet", False)
     ds = simulate(plant, controller, x0, args.t_final, args.dt, control_period=args.control_period, noise=noise,
-                  seed=args.seed, integrator=IntegratorOptions(method="rk4", substeps=2), progress=sys.stderr.isatty(),
+                  seed=args.seed, integrator=IntegratorOptions(method="rk4", substeps=2), progress=progress,
                   stop_when=roll_limit(plant, 60.0))
     wall = time.perf_counter() - t_start
     final = controller.turns[-1]

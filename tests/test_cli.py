@@ -141,3 +141,25 @@ def test_copied_choices_and_defaults_match_the_library():
     assert cli_doa.SYSTEMS == doa_report.SYSTEMS and cli_doa.METHODS == doa_report.METHODS
     assert set(doa_report.METHODS) == {m for ms in doa_report.METHODS_BY_SYSTEM.values() for m in ms}
     assert cli_estimate.SCENARIOS == rides.SCENARIOS and cli_estimate.STYLES == rides.STYLES
+
+
+def test_quiet_run_writes_the_run_record_in_summary_json(tmp_path, capsys):
+    assert main(["-q", "whipple", "--v-max", "6", "--out", str(tmp_path)]) == 0
+    assert capsys.readouterr().out == ""  # -q: no report
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["weave_speed_m_s"] == pytest.approx(4.29238253634111, abs=1e-10)  # the command's own keys stay
+    run = summary["run"]
+    assert run["command_line"] == ["singletrack", "-q", "whipple", "--v-max", "6", "--out", str(tmp_path)]
+    assert run["exit_status"] == 0 and run["outcome"] == "completed" and run["wall_time_s"] > 0
+    assert run["versions"]["singletrack"] and run["versions"]["numpy"]
+
+
+def test_summary_json_of_a_command_without_one_and_a_failed_run(tmp_path, capsys):
+    """topp writes result.json only; an infeasible start (1 m/s above the v_max of a 25 m turn) exits 1."""
+    assert main(["topp", "--grid", "50", "--out", str(tmp_path / "ok")]) == 0
+    run = json.loads((tmp_path / "ok" / "summary.json").read_text())["run"]
+    assert run["outcome"] == "completed" and run["command_line"][1] == "topp"
+    status = main(["topp", "--grid", "50", "--path", "eight-25m", "--start-speed", "79", "--out",
+                   str(tmp_path / "bad")])
+    run = json.loads((tmp_path / "bad" / "summary.json").read_text())["run"]
+    assert status == 1 and run["exit_status"] == 1 and run["outcome"] == "failed"
