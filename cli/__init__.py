@@ -54,6 +54,9 @@ from singletrack.errors import SingletrackError
 
 __all__ = ["main", "build_parser", "COMMANDS"]
 
+#: Optional packages -> the extra of pyproject.toml that installs them.
+EXTRAS = {"cvxpy": "convex", "clarabel": "convex", "scs": "convex"}
+
 #: The command modules, in the order of ``singletrack --help``.
 COMMANDS = (simulate, closed_loop, compare, maneuver, topp, contact, doa, estimate, params, whipple)
 
@@ -108,6 +111,12 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:  # a fault of the file system under --out (full, read-only, removed, ...)
         release_failed_netcdf(exc)  # else h5netcdf closes again in __del__: a segfault
         print(f"singletrack {args.command}: error: {os_error_line(exc, out)}", file=sys.stderr)
+        return 1
+    except ModuleNotFoundError as exc:  # an optional peer of one method (cvxpy for socp, sos, contact)
+        extra = EXTRAS.get((exc.name or "").split(".")[0])
+        hint = f"pip install 'singletrack[{extra}]'" if extra else f"pip install {exc.name}"
+        print(f"singletrack {args.command}: error: the package {exc.name!r} is not installed; accepted: {hint}",
+              file=sys.stderr)
         return 1
     except MemoryError:
         print(f"singletrack {args.command}: error: out of memory; accepted: smaller sizes (see --help)",

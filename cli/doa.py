@@ -17,7 +17,8 @@ METHODS = ("analytic", "sampling", "sos", "reachability")
 def add_arguments(parser):
     """The options of ``singletrack doa``; returns ``parser``."""
     parser.add_argument("--system", choices=SYSTEMS, required=True)
-    parser.add_argument("--method", choices=METHODS, default="sampling")
+    parser.add_argument("--method", choices=METHODS, default="sampling",
+                        help="default: %(default)s; sos needs the [convex] extra: pip install 'singletrack[convex]'")
     parser.add_argument("--K", type=positive("--K", "", lim.MAX_GAIN), default=20.0,
                         help=f"SMC gain of (3.9), at most {lim.MAX_GAIN:g}")
     parser.add_argument("--lam", type=positive("--lam", "", lim.MAX_GAIN), default=1.0,

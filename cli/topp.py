@@ -29,7 +29,9 @@ def add_arguments(parser):
     parser.add_argument("--end-speed", type=nonnegative("--end-speed", "m/s", lim.MAX_SPEED), default=None,
                         metavar="V1", help=f"m/s, at most {lim.MAX_SPEED:g}; not with --periodic (default: rest)")
     parser.add_argument("--periodic", action="store_true", help="flying lap v(0) = v(L) (closed paths)")
-    parser.add_argument("--method", choices=METHODS, default="reachability", help="solver (default: %(default)s)")
+    parser.add_argument("--method", choices=METHODS, default="reachability",
+                        help="solver (default: %(default)s; socp needs the [convex] extra: "
+                             "pip install 'singletrack[convex]')")
     parser.add_argument("--polygon-sides", type=integer("--polygon-sides", 3, lim.MAX_POLYGON), default=16,
                         metavar="K", help=f"toppra's K-gon, 3 to {lim.MAX_POLYGON} (default: 16)")
     add_out(parser, "results/topp")

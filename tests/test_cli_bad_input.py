@@ -306,3 +306,14 @@ def test_full_tmpfs_for_real(size, check, tmp_path):
         subprocess.run(["umount", str(fs)], capture_output=True)
     _check(proc.returncode, proc.stderr, 1, ["--out", check])
     assert not [name for name in leftover if name.endswith((".nc", ".tmp"))], leftover
+
+
+# ---------------------------------------------------------------------------------------------- packaging group
+@pytest.mark.parametrize("argv", [["topp", "--method", "socp", "--grid", "50"]])
+def test_missing_optional_package_names_the_extra(argv, tmp_path, capsys, monkeypatch):
+    """A base install without cvxpy (emulated: ``sys.modules['cvxpy'] = None`` makes its import fail)."""
+    monkeypatch.setitem(sys.modules, "cvxpy", None)
+    out = tmp_path / "out"
+    code, err = _run([*argv, "--out", str(out)], capsys)
+    _check(code, err, 1, ["cvxpy", "singletrack[convex]"])
+    assert _files(out) == set()
