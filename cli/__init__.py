@@ -50,6 +50,7 @@ from singletrack.cli import (
 )
 from singletrack.cli.arguments import Parser
 from singletrack.cli.faults import check_out, os_error_line, release_failed_netcdf
+from singletrack.cli.progress import spinner
 from singletrack.errors import SingletrackError
 
 __all__ = ["main", "build_parser", "COMMANDS"]
@@ -95,7 +96,8 @@ def main(argv: list[str] | None = None) -> int:
             with open(os.devnull, "w") as devnull, redirect_stdout(devnull):
                 status = args.handler(args)
         else:
-            status = args.handler(args)
+            with spinner(args.command):
+                status = args.handler(args)
         out = getattr(args, "out", None)  # a handler may resolve its default folder into args.out
         if out is not None and Path(out).is_dir():
             from singletrack.cli.summary import run_record, write_summary
