@@ -7,8 +7,6 @@ from __future__ import annotations
 
 import errno
 import os
-import shutil
-import tempfile
 from pathlib import Path
 
 from singletrack.errors import ConfigError
@@ -29,6 +27,9 @@ def check_out(out: str | os.PathLike, option: str = "--out") -> Path:
         ``out`` is a file, lies under a file, is not writable, or its file system has less
         than `MIN_FREE_BYTES` free. The message names ``option`` and the path.
     """
+    import shutil  # here, not at the top: tempfile and shutil cost ~10 ms of --help
+    import tempfile
+
     path = Path(out)
     label = f"{option} = {str(out)!r}"
     if path.exists() and not path.is_dir():

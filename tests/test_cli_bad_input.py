@@ -226,12 +226,10 @@ def test_out_in_proc(command, capsys):
 @pytest.mark.parametrize("command", ["whipple", "topp", "simulate"])
 def test_out_not_writable_emulated(command, fault, tmp_path, capsys, monkeypatch):
     """Read-only / permission / quota, emulated: the write probe raises (root ignores modes)."""
-    import singletrack.cli.faults as faults
-
     def refuse(*args, **kwargs):
         raise OSError(fault, os.strerror(fault))
 
-    monkeypatch.setattr(faults.tempfile, "TemporaryFile", refuse)
+    monkeypatch.setattr("tempfile.TemporaryFile", refuse)
     out = tmp_path / "out"
     code, err = _run([*OUT_COMMANDS[command], "--out", str(out)], capsys)
     _check(code, err, 1, ["--out", errno.errorcode[fault]])
@@ -254,9 +252,7 @@ def test_out_read_only_folder_for_real(tmp_path, capsys):
 @pytest.mark.parametrize("command", ["whipple", "topp", "doa"])
 def test_out_no_space_before_work_emulated(command, tmp_path, capsys, monkeypatch):
     """A file system with 64 KiB free is refused before any work (disk_usage emulated)."""
-    import singletrack.cli.faults as faults
-
-    monkeypatch.setattr(faults.shutil, "disk_usage", lambda path: shutil._ntuple_diskusage(1 << 16, 1 << 16, 1 << 16))
+    monkeypatch.setattr("shutil.disk_usage", lambda path: shutil._ntuple_diskusage(1 << 16, 1 << 16, 1 << 16))
     out = tmp_path / "out"
     code, err = _run([*OUT_COMMANDS[command], "--out", str(out)], capsys)
     _check(code, err, 1, ["--out", "bytes free"])
