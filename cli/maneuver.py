@@ -27,8 +27,8 @@ def add_arguments(parser):
     parser.add_argument("--solver", default=d["solver"], choices=("ipopt", "fatrop", "sqpmethod"))
     parser.add_argument("--transcription", default=d["transcription"],
                         choices=("radau", "hermite-simpson", "multiple-shooting"))
-    parser.add_argument("-N", type=integer("-N", 2, lim.MAX_MESH), default=d["N"],
-                        help=f"mesh intervals, 2 to {lim.MAX_MESH}")
+    parser.add_argument("-N", type=integer("-N", 4, lim.MAX_MESH), default=d["N"],
+                        help=f"mesh intervals, 4 to {lim.MAX_MESH}")
     parser.add_argument("--degree", type=integer("--degree", 1, lim.MAX_DEGREE), default=d["degree"],
                         help=f"Radau degree, 1 to {lim.MAX_DEGREE}")
     parser.add_argument("--corridor", type=positive("--corridor", "m", lim.MAX_CORRIDOR), default=d["corridor"],

@@ -32,8 +32,8 @@ def add_arguments(parser):
     parser.add_argument("--method", choices=METHODS, default="reachability",
                         help="solver (default: %(default)s; socp needs the [convex] extra: "
                              "pip install 'singletrack[convex]')")
-    parser.add_argument("--polygon-sides", type=integer("--polygon-sides", 3, lim.MAX_POLYGON), default=16,
-                        metavar="K", help=f"toppra's K-gon, 3 to {lim.MAX_POLYGON} (default: 16)")
+    parser.add_argument("--polygon-sides", type=integer("--polygon-sides", 4, lim.MAX_POLYGON), default=16,
+                        metavar="K", help=f"toppra's K-gon, 4 to {lim.MAX_POLYGON} (default: 16)")
     add_out(parser, "results/topp")
     return parser
 
