@@ -11,8 +11,8 @@ __all__ = ["MAX_SPEED", "MAX_STEPS", "MAX_TIME", "MAX_GRID", "MAX_MU", "MAX_ITER
            "MAX_DEGREE", "MAX_POLYGON", "MAX_GAIN", "MAX_FORCE", "MAX_WALL", "MAX_CORRIDOR", "MAX_V_SWEEP"]
 
 #: Speeds, m/s. The Ch.2 motorcycle (piecewise tires) has a straight-running steady state up
-#: to 84.5 m/s and none above (bisection of `SteerStepController`, docs in the report of issue
-#: 18); 80 m/s = 288 km/h is also above the top speed of the Table 2.1 machine's class.
+#: to 84.5 m/s and none above (bisection of `SteerStepController` at sigma = 0, 12 halvings;
+#: at sigma = 0.05 the family ends near 20.7 m/s, which simulate reports naming both options).
 MAX_SPEED = 80.0
 #: Plant steps t_final/dt of one simulation: the trajectory holds ~60 float64 variables per
 #: step (480 B), so 2e6 steps are ~1 GB of results before the figures are drawn.
@@ -35,11 +35,11 @@ MAX_MESH = 5_000
 MAX_DEGREE = 9
 #: Sides of toppra's friction polygon.
 MAX_POLYGON = 1024
-#: Sliding-mode gains K and lambda of (3.9): 1000 is 50x the dissertation's K = 20; above it the
-#: closed loop is so stiff that the sampling integrator's fixed step cannot resolve it.
+#: Sliding-mode gains K and lambda of (3.9): a sanity bound, 50x the dissertation's K = 20 (not
+#: derived from the integrator; a stiffer loop than this was never exercised).
 MAX_GAIN = 1000.0
-#: Contact forces |F_fx|, |F_fy|, N: the beam-spring tire of Table 4.1 carries F_z = 267 N, so
-#: a tangential force above mu F_z < 1000 N slides everywhere and the figures are empty.
+#: Contact forces |F_fx|, |F_fy|, N: the figures' patch carries F_z = 267 N
+#: (`singletrack.analysis.contact_report.FZ`); 1000 N is 3.7 F_z, beyond any friction coefficient.
 MAX_FORCE = 1000.0
 #: Wall-clock budget of one compare run, s (one day).
 MAX_WALL = 86_400.0
