@@ -19,8 +19,8 @@ MAX_SPEED = 80.0
 MAX_STEPS = 2_000_000
 #: Simulated time, s: one hour is 120 laps of the "8" and 720 000 steps at the default 5 ms.
 MAX_TIME = 3600.0
-#: TOPP stages: the solvers hold O(N) arrays, but the SOCP has ~10 N variables and toppra a
-#: K-gon per stage; 100 000 stages are a 1 cm grid on the 1 km paths of the catalogue.
+#: TOPP stages: 100 000 stages are a 1 cm grid on the ~1 km paths of the catalogue, 100x the default;
+#: a sanity bound on O(N) memory (99 999 999 999 stages was a MemoryError), not a measured limit.
 MAX_GRID = 100_000
 #: Friction coefficient (point mass) or factor on Table 2.1's peaks: no tire-road pair reaches 3
 #: (racing slicks on dry asphalt ~1.7); above it the lap time goes to 0 and means nothing.
@@ -29,8 +29,8 @@ MAX_MU = 3.0
 MAX_ITER = 100_000
 #: Noise seeds: numpy's legacy 32-bit range, so a seed means the same in every generator.
 MAX_SEED = 2**32 - 1
-#: Collocation mesh intervals and Radau degree: 5 000 intervals of degree 9 are ~1e6 NLP
-#: variables, the size Ipopt with MUMPS handles in the machine's memory.
+#: Collocation mesh intervals and Radau degree: the degree range is `TranscriptionOptions`'; 5 000
+#: intervals (125x the default 40) is a sanity bound on the NLP size, not a measured limit.
 MAX_MESH = 5_000
 MAX_DEGREE = 9
 #: Sides of toppra's friction polygon.
