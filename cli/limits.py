@@ -14,10 +14,10 @@ __all__ = ["MAX_SPEED", "MAX_STEPS", "MAX_TIME", "MAX_GRID", "MAX_MU", "MAX_ITER
 #: to 84.5 m/s and none above (bisection of `SteerStepController` at sigma = 0, 12 halvings;
 #: at sigma = 0.05 the family ends near 20.7 m/s, which simulate reports naming both options).
 MAX_SPEED = 80.0
-#: Plant steps t_final/dt of one simulation: the trajectory holds ~60 float64 variables per
-#: step (480 B), so 2e6 steps are ~1 GB of results before the figures are drawn.
+#: Plant steps t_final/dt of one simulation: simulation.nc holds 41 variables, 286 B per step
+#: (measured on `simulate --t-final 1`), so 2e6 steps are ~0.6 GB before the figures are drawn.
 MAX_STEPS = 2_000_000
-#: Simulated time, s: one hour is 120 laps of the "8" and 720 000 steps at the default 5 ms.
+#: Simulated time, s: one hour is 720 000 steps at the default 5 ms (~0.2 GB, see MAX_STEPS).
 MAX_TIME = 3600.0
 #: TOPP stages: 100 000 stages are a 1 cm grid on the ~1 km paths of the catalogue, 100x the default;
 #: a sanity bound on O(N) memory (99 999 999 999 stages was a MemoryError), not a measured limit.

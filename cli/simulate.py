@@ -33,8 +33,8 @@ def add_arguments(parser):
     parser.add_argument("--t-final", type=positive("--t-final", "s", lim.MAX_TIME), default=18.0, metavar="S",
                         help=f"simulated time, s, at most {lim.MAX_TIME:g} and {lim.MAX_STEPS} steps of --dt "
                              "(default: %(default)s)")
-    parser.add_argument("--t-step", type=nonnegative("--t-step", "s", lim.MAX_TIME), default=1.0, metavar="S",
-                        help="start of the steer ramp, s, before --t-final")
+    parser.add_argument("--t-step", type=nonnegative("--t-step", "s", lim.MAX_TIME), default=None, metavar="S",
+                        help="start of the steer ramp, s; when given, before --t-final (default: 1)")
     parser.add_argument("--ramp", type=positive("--ramp", "s", lim.MAX_TIME), default=1.0, metavar="S",
                         help="steer ramp duration, s")
     parser.add_argument("--dt", type=positive("--dt", "s", 0.1), default=0.005, metavar="S",
@@ -58,7 +58,7 @@ def check(args) -> None:
     if steps > lim.MAX_STEPS:
         raise ConfigError(f"--t-final / --dt = {args.t_final!r} s / {args.dt!r} s = {steps:.3g} steps; "
                           f"accepted: at most {lim.MAX_STEPS} (memory of the trajectory)")
-    if args.t_step >= args.t_final:
+    if args.t_step is not None and args.t_step >= args.t_final:
         raise ConfigError(f"--t-step = {args.t_step!r} s with --t-final = {args.t_final!r} s: the steer ramp would "
                           "never start; accepted: --t-step < --t-final")
     if args.control_period > args.t_final:
@@ -84,7 +84,8 @@ def run(args) -> int:
         raise ConfigError(f"--control-period = {args.control_period!r} s; accepted: a multiple of --dt = {args.dt!r} s")
     t_start = time.perf_counter()
     plant = motorcycle(tire=args.tire)
-    options = SteerStepOptions(v_rx=args.speed, sigma_step=args.steer_step, t_step=args.t_step,
+    t_step = 1.0 if args.t_step is None else args.t_step
+    options = SteerStepOptions(v_rx=args.speed, sigma_step=args.steer_step, t_step=t_step,
                                ramp_time=args.ramp, stabilize=not args.no_stabilize)
     try:
         controller = SteerStepController(plant, options)
