@@ -2,7 +2,7 @@
 
 ``cvxpy`` and ``clarabel`` (the reference SOCP of TOPP, the SOS certificates, the
 conic contact paths) are in the ``convex`` extra of pyproject.toml, not in the
-base dependencies. `require` turns their ``ImportError`` into a `ConfigError`
+base dependencies. `require` turns their ``ImportError`` into a `MissingDependencyError`
 that names the feature and the command that installs the extra.
 """
 
@@ -11,7 +11,7 @@ from __future__ import annotations
 import importlib
 from types import ModuleType
 
-from singletrack.errors import ConfigError
+from singletrack.errors import MissingDependencyError
 
 __all__ = ["EXTRAS", "require"]
 
@@ -20,7 +20,7 @@ EXTRAS = {"cvxpy": "convex", "clarabel": "convex", "scs": "convex"}
 
 
 def require(module: str, feature: str) -> ModuleType:
-    """Import ``module`` for ``feature``; if it is missing, raise `ConfigError` naming the extra.
+    """Import ``module`` for ``feature``; if it is missing, raise `MissingDependencyError` naming the extra.
 
     Examples
     --------
@@ -32,5 +32,5 @@ def require(module: str, feature: str) -> ModuleType:
     except ImportError as exc:
         extra = EXTRAS.get(module)
         how = f"pip install 'singletrack[{extra}]'" if extra else f"pip install {module}"
-        raise ConfigError(f"{feature} needs {module!r}, which is not installed ({exc}); install it with: {how}") \
-            from None
+        raise MissingDependencyError(
+            f"{feature} needs {module!r}, which is not installed ({exc}); install it with: {how}") from None

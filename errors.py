@@ -6,7 +6,7 @@ offending argument, its value and what is accepted.
 
 from __future__ import annotations
 
-__all__ = ["SingletrackError", "ModelError", "ConfigError", "SolverError"]
+__all__ = ["SingletrackError", "ModelError", "ConfigError", "SolverError", "MissingDependencyError"]
 
 
 class SingletrackError(Exception):
@@ -23,3 +23,7 @@ class ModelError(SingletrackError, ValueError):
 
 class SolverError(SingletrackError, RuntimeError):
     """A numerical solver could not be set up or run."""
+
+
+class MissingDependencyError(ConfigError, ImportError):
+    """An optional package that a feature needs is not installed; the message names the extra."""

@@ -17,6 +17,7 @@ import dataclasses
 import json
 import math
 import os
+import sys
 import tempfile
 import time
 from collections.abc import Iterator, Mapping
@@ -281,8 +282,40 @@ def save_dataset(
     if engine == "scipy":
         safe = _netcdf3_safe(safe)
     with atomic_path(dest) as tmp:
-        safe.to_netcdf(tmp, engine=engine)
+        try:
+            safe.to_netcdf(tmp, engine=engine)
+        except OSError as exc:  # ENOSPC and friends: see release_failed_netcdf
+            release_failed_netcdf(exc)
+            raise
     return dest
+
+
+def release_failed_netcdf(exc: BaseException) -> int:
+    """Mark the h5netcdf files whose close raised ``exc`` as closed; returns how many.
+
+    h5netcdf's ``File.close`` flushes, then closes the HDF5 file; when that close fails
+    (ENOSPC) ``_closed`` stays False and ``File.__del__`` runs ``close`` again on the
+    closed HDF5 handles: a segmentation fault when the traceback is dropped. The file is
+    already unusable and its temporary file removed by `atomic_path`, so it is only marked.
+    """
+    h5netcdf = sys.modules.get("h5netcdf")
+    if h5netcdf is None:
+        return 0
+    marked, seen, chain = 0, set(), [exc]
+    while chain:
+        e = chain.pop()
+        if e is None or id(e) in seen:
+            continue
+        seen.add(id(e))
+        chain += [e.__context__, e.__cause__]
+        tb = e.__traceback__
+        while tb is not None:
+            for value in list(tb.tb_frame.f_locals.values()):
+                if isinstance(value, h5netcdf.File) and not value._closed:
+                    value._closed = True
+                    marked += 1
+            tb = tb.tb_next
+    return marked
 
 
 def with_provenance(ds: xr.Dataset, argv: list[str] | None = None) -> xr.Dataset:

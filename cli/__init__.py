@@ -36,6 +36,7 @@ import time
 from contextlib import redirect_stdout
 from pathlib import Path
 
+from singletrack._optional import EXTRAS
 from singletrack.cli import (
     closed_loop,
     compare,
@@ -49,14 +50,13 @@ from singletrack.cli import (
     whipple,
 )
 from singletrack.cli.arguments import Parser
-from singletrack.cli.faults import check_out, os_error_line, release_failed_netcdf
+from singletrack.cli.faults import check_out, os_error_line
 from singletrack.cli.progress import spinner
-from singletrack.errors import SingletrackError
+from singletrack.errors import MissingDependencyError, SingletrackError
 
 __all__ = ["main", "build_parser", "COMMANDS"]
 
 #: Optional packages -> the extra of pyproject.toml that installs them.
-EXTRAS = {"cvxpy": "convex", "clarabel": "convex", "scs": "convex"}
 
 #: The command modules, in the order of ``singletrack --help``.
 COMMANDS = (simulate, closed_loop, compare, maneuver, topp, contact, doa, estimate, params, whipple)
@@ -104,6 +104,9 @@ def main(argv: list[str] | None = None) -> int:
 
             write_summary(Path(out), run_record(argv, status, time.perf_counter() - t0))
         return status
+    except MissingDependencyError as exc:  # an optional extra (the message names it): not bad input
+        print(f"singletrack {args.command}: error: {exc}", file=sys.stderr)
+        return 1
     except SingletrackError as exc:
         print(f"singletrack {args.command}: error: {exc}", file=sys.stderr)
         return 2
@@ -111,7 +114,6 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.close()
         return 0
     except OSError as exc:  # a fault of the file system under --out (full, read-only, removed, ...)
-        release_failed_netcdf(exc)  # else h5netcdf closes again in __del__: a segfault
         print(f"singletrack {args.command}: error: {os_error_line(exc, out)}", file=sys.stderr)
         return 1
     except ModuleNotFoundError as exc:  # an optional peer of one method (cvxpy for socp, sos, contact)

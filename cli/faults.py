@@ -66,31 +66,3 @@ def os_error_line(exc: OSError, out: object = None) -> str:
     where = exc.filename if getattr(exc, "filename", None) else None
     head = f"--out = {str(out)!r}: " if out is not None else ""
     return f"{head}{'' if where is None else f'{where}: '}{_reason(exc)}"
-
-
-def release_failed_netcdf(exc: BaseException) -> int:
-    """Mark the h5netcdf files whose close raised ``exc`` as closed; returns how many.
-
-    h5netcdf's ``File.close`` flushes, then closes the HDF5 file; when that close fails
-    (ENOSPC) ``_closed`` stays False and ``File.__del__`` runs ``close`` again on the
-    closed HDF5 handles: a segmentation fault when the traceback is dropped. The file is
-    already unusable and its temporary file removed by `atomic_path`, so it is only marked.
-    """
-    h5netcdf = __import__("sys").modules.get("h5netcdf")
-    if h5netcdf is None:
-        return 0
-    marked, seen, chain = 0, set(), [exc]
-    while chain:
-        e = chain.pop()
-        if e is None or id(e) in seen:
-            continue
-        seen.add(id(e))
-        chain += [e.__context__, e.__cause__]
-        tb = e.__traceback__
-        while tb is not None:
-            for value in list(tb.tb_frame.f_locals.values()):
-                if isinstance(value, h5netcdf.File) and not value._closed:
-                    value._closed = True
-                    marked += 1
-            tb = tb.tb_next
-    return marked
