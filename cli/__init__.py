@@ -30,6 +30,7 @@ import argparse
 import sys
 
 from singletrack.cli import (
+    campaign,
     closed_loop,
     compare,
     contact,
@@ -47,7 +48,7 @@ from singletrack.errors import SingletrackError
 __all__ = ["main", "build_parser", "COMMANDS"]
 
 #: The command modules, in the order of ``singletrack --help``.
-COMMANDS = (simulate, closed_loop, compare, maneuver, topp, contact, doa, estimate, params, whipple)
+COMMANDS = (simulate, closed_loop, compare, campaign, maneuver, topp, contact, doa, estimate, params, whipple)
 
 
 def build_parser() -> argparse.ArgumentParser:
