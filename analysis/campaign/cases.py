@@ -87,11 +87,18 @@ def compare_options(nmpc_horizon: int | None, max_run_wall_s: float | None):
 
 
 def dataset_bytes(ds) -> bytes:
-    """An `xarray.Dataset` as NetCDF-4 bytes (attributes made storable by `netcdf_safe`)."""
+    """An `xarray.Dataset` as NetCDF-4 bytes (attributes made storable by `netcdf_safe`).
+
+    Inside a dask worker xarray would guard the write with a distributed lock named after the
+    target, which a `BytesIO` cannot name; the synchronous scheduler makes it a local lock.
+    """
+    import dask
+
     from singletrack.analysis.io import netcdf_safe
 
     buf = io.BytesIO()
-    netcdf_safe(ds).to_netcdf(buf, engine="h5netcdf")
+    with dask.config.set(scheduler="synchronous"):
+        netcdf_safe(ds).to_netcdf(buf, engine="h5netcdf")
     return buf.getvalue()
 
 
@@ -149,7 +156,10 @@ def closed_loop_case(params: dict, seed: int) -> CaseOutput:
     artifacts = {}
     if keep == "all" or (keep == "failures" and not metrics.get("success")):
         if result.dataset is not None:
-            artifacts["trajectory.nc"] = dataset_bytes(result.dataset)
+            try:
+                artifacts["trajectory.nc"] = dataset_bytes(result.dataset)
+            except Exception as exc:  # the run's metrics matter more than its trajectory: keep them
+                metrics["trajectory_error"] = f"{type(exc).__name__}: {exc}"[:300]
         if solver_log:
             artifacts["solver_output.log"] = solver_log
     return CaseOutput(metrics, artifacts)
