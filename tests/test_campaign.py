@@ -128,8 +128,8 @@ def test_case_rejects_non_json_params():
 
 # --------------------------------------------------------------------------- store
 def _rec(i, status="done"):
-    return Record(f"c{i}", "m:f", {"x": i}, i, status, {"value": float(i)}, 0.1, "w", "0", "",
-                  {"blob": bytes([i])})
+    return Record(f"c{i}", "m:f", {"x": i}, i, status, {"value": float(i)}, wall_time_s=0.1, cpu_time_s=0.1,
+                  worker="w", version="0", artifacts={"blob": bytes([i])})
 
 
 def test_store_commits_each_record_and_refuses_duplicates(tmp_path):

@@ -241,3 +241,38 @@ def test_campaign_against_dask_cli_scheduler_and_two_workers(tmp_path):
             except subprocess.TimeoutExpired:
                 p.kill()
         logs.close()
+
+
+# --------------------------------------------------------------------------- the 1000-case goal
+@pytest.mark.slow
+def test_1000_case_robustness_campaign_survives_sigkill(tmp_path):
+    """Issue 17 goal: 1000 short robustness runs (EIC and the velocity field on 500 plants, 0.1 s each)
+    through the CLI, SIGKILLed at a random moment, resumed to the same 1000 records."""
+    seed = random.randrange(10**6)
+    rng = random.Random(seed)
+    out = tmp_path / "rob"
+    argv = [sys.executable, "-m", "singletrack", "campaign", "robustness", "--controllers", "eic,velocity-field",
+            "--samples", "500", "--seed", "4", "--t-final", "0.1", "--workers", "2", "--no-progress",
+            "--out", str(out)]
+    store = out / "records.sqlite"
+    log = open(tmp_path / "driver.log", "wb")
+    proc = subprocess.Popen(argv, stdout=log, stderr=log)
+    deadline = time.monotonic() + 600
+    while _count(store) < 1:
+        assert proc.poll() is None and time.monotonic() < deadline
+        time.sleep(0.1)
+    time.sleep(rng.uniform(0.0, 60.0))
+    children = psutil.Process(proc.pid).children(recursive=True)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    psutil.wait_procs(children, timeout=30)
+    n_kill = _count(store)
+    assert 0 < n_kill < 1000, f"seed {seed}: {n_kill} records at the kill"
+    status = subprocess.run([*argv, "--resume"], stdout=log, stderr=log).returncode
+    log.close()
+    assert status == 0
+    df = load_records(out)
+    assert len(df) == 1000 and df["case_id"].is_unique, f"seed {seed}"
+    s = json.loads((out / "summary.json").read_text())
+    assert s["cases_done"] == 1000 and s["case_ids_duplicated"] == [] and s["resumed_from"] == n_kill
+    assert sum(r["n"] for r in s["success_rate"].values()) == 1000

@@ -15,7 +15,9 @@ campaign).
 
 Scaling out: start ``dask scheduler`` on one machine and ``dask worker tcp://HOST:8786
 --nthreads 1 --nworkers N`` on each machine with singletrack installed, then pass
-``--scheduler tcp://HOST:8786`` (README, "Campaigns").
+``--scheduler tcp://HOST:8786``.  Start the scheduler with
+``DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=1`` to get the local cluster's rule for a case
+that kills its worker (retried once, then recorded as failed).
 """
 
 from singletrack.analysis.campaign.cases import closed_loop_case, compare_options, load_dataset_bytes, probe_case

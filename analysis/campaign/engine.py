@@ -106,7 +106,7 @@ def execute(fn: Callable, case: Case) -> Record:
     """Run one case on the current process (a dask worker) and return its record; never raises for the case."""
     from singletrack.analysis.io import to_jsonable
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         out = fn(dict(case.params), case.seed)
         if isinstance(out, CaseOutput):
@@ -118,7 +118,7 @@ def execute(fn: Callable, case: Case) -> Record:
     except Exception:  # the case failed, the campaign goes on: the record keeps the traceback
         metrics, artifacts, status, tb = {}, {}, STATUS_FAILED, traceback.format_exc()
     return Record(case.case_id, fn_name(fn), case.params, case.seed, status, metrics,
-                  time.perf_counter() - t0, _worker_name(), _version(), tb, artifacts)
+                  time.perf_counter() - t0, time.process_time() - c0, _worker_name(), _version(), tb, artifacts)
 
 
 # --------------------------------------------------------------------------- cluster
@@ -207,7 +207,7 @@ def _failed_record(fn: Callable, case: Case, fut) -> Record:
         tb = "".join(traceback.format_exception(type(exc), exc, fut.traceback()))
     except Exception as err:  # the future's error itself could not be retrieved
         tb = f"{type(err).__name__}: {err}"
-    return Record(case.case_id, fn_name(fn), case.params, case.seed, STATUS_FAILED, {}, None, "", "", tb)
+    return Record(case.case_id, fn_name(fn), case.params, case.seed, STATUS_FAILED, {}, None, None, "", "", tb)
 
 
 def run_campaign(fn: Callable, cases: Sequence[Case], out: str | Path, *, workers: int | None = None,
@@ -287,7 +287,8 @@ def run_campaign(fn: Callable, cases: Sequence[Case], out: str | Path, *, worker
             s = {"cases_total": len(cases), "cases_done": counts["done"] + counts["failed"],
                  "cases_failed": counts["failed"], "case_ids_duplicated": store.duplicated_ids(),
                  "wall_time_s": time.perf_counter() - t_start, "workers": workers_n, "scheduler": address,
-                 "resumed_from": len(old_records), "store": STORE_NAME}
+                 "resumed_from": len(old_records), "store": STORE_NAME,
+                 "cases_wall_s": (t_last[0] - t_first[0]) if t_first and t_last[0] else None}
             if extra_summary:
                 s.update(extra_summary)
             if tally is not None:
@@ -295,6 +296,8 @@ def run_campaign(fn: Callable, cases: Sequence[Case], out: str | Path, *, worker
             return s
 
         ran = 0
+        t_first: list[float] = []  # first submission of this run
+        t_last = [0.0]  # latest committed record
         with connect(workers, scheduler, timeout_s=connect_timeout_s) as client:
             if preload:
                 client.register_plugin(_Preload(tuple(preload)))
@@ -317,6 +320,7 @@ def run_campaign(fn: Callable, cases: Sequence[Case], out: str | Path, *, worker
                 ac.add(fut)
                 return True
 
+            t_first.append(time.perf_counter())
             for _ in range(window):
                 if not submit_next():
                     break
@@ -332,6 +336,7 @@ def run_campaign(fn: Callable, cases: Sequence[Case], out: str | Path, *, worker
                         record = _failed_record(fn, case, fut)
                     fut.release()
                     if store.put(record):
+                        t_last[0] = time.perf_counter()
                         counts["done" if record.status == STATUS_DONE else "failed"] += 1
                         ran += 1
                         if tally is not None:

@@ -24,7 +24,7 @@ Tables
 ------
 ``records``: ``case_id`` (primary key), ``seq`` (commit order), ``fn`` (the case function),
 ``params`` (JSON), ``seed``, ``status`` (``"done"``: the function returned; ``"failed"``: it
-raised or its worker died twice), ``metrics`` (JSON), ``wall_time_s``, ``worker``, ``version``
+raised or its worker died twice), ``metrics`` (JSON), ``wall_time_s``, ``cpu_time_s``, ``worker``, ``version``
 (of singletrack), ``traceback``, ``finished_at`` (Unix time).
 ``artifacts``: ``(case_id, name)`` -> bytes, e.g. the NetCDF trajectory of a failed closed loop,
 written in the same transaction as its record.
@@ -60,6 +60,7 @@ CREATE TABLE IF NOT EXISTS records (
     status TEXT NOT NULL,
     metrics TEXT NOT NULL,
     wall_time_s REAL,
+    cpu_time_s REAL,
     worker TEXT,
     version TEXT,
     traceback TEXT,
@@ -100,6 +101,9 @@ class Record:
         What the function returned (JSON values); empty for a failed case.
     wall_time_s : float or None
         Time inside the case function on its worker, s.
+    cpu_time_s : float or None
+        CPU time of the worker process over the same span, s (on a shared machine the gap to
+        ``wall_time_s`` is time the worker waited for a core).
     worker : str
         ``host:pid`` and the dask address of the worker that ran it.
     version : str
@@ -117,6 +121,7 @@ class Record:
     status: str
     metrics: dict = field(default_factory=dict)
     wall_time_s: float | None = None
+    cpu_time_s: float | None = None
     worker: str = ""
     version: str = ""
     traceback: str = ""
@@ -199,11 +204,12 @@ class RecordStore:
         try:
             with self._transaction():
                 self._db.execute(
-                    "INSERT INTO records (case_id, seq, fn, params, seed, status, metrics, wall_time_s, worker,"
-                    " version, traceback, finished_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                    "INSERT INTO records (case_id, seq, fn, params, seed, status, metrics, wall_time_s, cpu_time_s,"
+                    " worker, version, traceback, finished_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                     (record.case_id, self._seq + 1, record.fn, json.dumps(record.params, sort_keys=True),
                      int(record.seed), record.status, json.dumps(record.metrics, sort_keys=True),
-                     record.wall_time_s, record.worker, record.version, record.traceback, record.finished_at))
+                     record.wall_time_s, record.cpu_time_s, record.worker, record.version, record.traceback,
+                     record.finished_at))
                 self._db.executemany("INSERT INTO artifacts (case_id, name, data) VALUES (?, ?, ?)",
                                      ((record.case_id, str(k), sqlite3.Binary(bytes(v)))
                                       for k, v in record.artifacts.items()))
@@ -215,10 +221,10 @@ class RecordStore:
 
     def records(self) -> list[Record]:
         """Every record in commit order (artifacts not loaded)."""
-        rows = self._db.execute("SELECT case_id, fn, params, seed, status, metrics, wall_time_s, worker, version,"
-                                " traceback, finished_at FROM records ORDER BY seq").fetchall()
-        return [Record(r[0], r[1], json.loads(r[2]), r[3], r[4], json.loads(r[5]), r[6], r[7] or "", r[8] or "",
-                       r[9] or "", {}, r[10]) for r in rows]
+        rows = self._db.execute("SELECT case_id, fn, params, seed, status, metrics, wall_time_s, cpu_time_s, worker,"
+                                " version, traceback, finished_at FROM records ORDER BY seq").fetchall()
+        return [Record(r[0], r[1], json.loads(r[2]), r[3], r[4], json.loads(r[5]), r[6], r[7], r[8] or "",
+                       r[9] or "", r[10] or "", {}, r[11]) for r in rows]
 
     def artifact(self, case_id: str, name: str) -> bytes | None:
         row = self._db.execute("SELECT data FROM artifacts WHERE case_id = ? AND name = ?",
@@ -262,7 +268,7 @@ def _flatten(prefix: str, d: Mapping) -> dict:
 def load_records(path: str | Path):
     """The records of a store as a `pandas.DataFrame`, one row per case in commit order.
 
-    Columns: ``case_id, fn, seed, status, wall_time_s, worker, version, traceback, finished_at``,
+    Columns: ``case_id, fn, seed, status, wall_time_s, cpu_time_s, worker, version, traceback, finished_at``,
     then ``params.<name>`` and ``metrics.<name>`` (nested dicts flattened with dots).  ``path``
     is the ``.sqlite`` file or the campaign directory holding it.
     """
@@ -281,7 +287,7 @@ def load_records(path: str | Path):
         db.close()
     rows = []
     for _, r in raw.iterrows():
-        row = {k: r[k] for k in ("case_id", "fn", "seed", "status", "wall_time_s", "worker", "version",
+        row = {k: r[k] for k in ("case_id", "fn", "seed", "status", "wall_time_s", "cpu_time_s", "worker", "version",
                                  "traceback", "finished_at")}
         row.update(_flatten("params.", json.loads(r["params"])))
         row.update(_flatten("metrics.", json.loads(r["metrics"])))

@@ -1,0 +1,113 @@
+"""Campaign engine: speed-up of 2 workers over 1 on 40 short closed loops, and the engine's overhead (issue 17).
+
+Run: ``.venv/bin/python bench/campaign.py [--cases 40] [--t-final 0.5] [--repeats 1]``; writes
+``bench/results/campaign.json``.
+
+What is measured (all in this process, the 1- and 2-worker runs alternated ``--repeats`` times):
+
+* **Speed-up** = ``cases_wall_s(1 worker) / cases_wall_s(2 workers)``: the time from the first
+  submission to the last committed record, on the same 40 closed-loop cases (EIC and the velocity
+  field on 20 perturbed plants of eight-tracking, ``t_final`` s each; `robustness_cases`).  Cluster
+  start-up (spawning workers, importing the numerics through the preload plugin) is excluded and
+  reported apart (``startup_s``); the baseline is the same engine with one worker.
+* **Engine overhead** = ``(workers * cases_wall_s - sum(case wall_time_s)) / sum(case wall_time_s)``:
+  the share of worker time spent outside the case functions (submission, scheduling, transfer,
+  the SQLite commit, idle ends).  Also measured on trivial probe cases (no work): the engine's
+  cost per case in ms, the floor of that share.
+* ``cpu_over_wall``: the cases' CPU time over their wall time, and ``cores_obtained``: the cases'
+  CPU time over ``cases_wall_s`` (at most the worker count).  The machine has 2 cores shared
+  with other jobs; below 1, the workers waited for a core, and the wall speed-up cannot reach 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from singletrack.analysis.campaign import (
+    Case,
+    closed_loop_case,
+    load_records,
+    probe_case,
+    robustness_cases,
+    run_campaign,
+)
+from singletrack.analysis.io import save_json
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def _run(fn, cases, workers: int, preload=()) -> dict:
+    with tempfile.TemporaryDirectory(prefix="bench-campaign-") as tmp:
+        t0 = time.perf_counter()
+        r = run_campaign(fn, cases, Path(tmp) / "c", workers=workers, preload=preload)
+        total = time.perf_counter() - t0
+        df = load_records(Path(tmp) / "c")
+    wall = float(df["wall_time_s"].sum())
+    cpu = float(df["cpu_time_s"].sum())
+    cw = float(r.summary["cases_wall_s"])
+    return {"workers": workers, "cases": len(cases), "cases_wall_s": cw, "total_s": total,
+            "startup_s": total - cw, "case_wall_sum_s": wall, "case_cpu_sum_s": cpu,
+            "case_wall_median_s": float(df["wall_time_s"].median()),
+            "cpu_over_wall": cpu / wall if wall else None,
+            "cores_obtained": cpu / cw if cw else None,
+            "overhead_share": (workers * cw - wall) / wall if wall else None,
+            "engine_ms_per_case": 1e3 * (workers * cw - wall) / len(cases),
+            "failed": int((df["status"] != "done").sum()),
+            "successes": int(df.get("metrics.success", []).sum()) if "metrics.success" in df else None}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--cases", type=int, default=40)
+    ap.add_argument("--t-final", type=float, default=0.5)
+    ap.add_argument("--repeats", type=int, default=1)
+    ap.add_argument("--probe-cases", type=int, default=200)
+    args = ap.parse_args(argv)
+
+    cases = robustness_cases("eight-tracking", ("eic", "velocity-field"), args.cases // 2, 0, args.t_final)
+    runs = {1: [], 2: []}
+    for rep in range(args.repeats):
+        for w in (1, 2):
+            r = _run(closed_loop_case, cases, w, preload=("singletrack.analysis.compare",))
+            runs[w].append(r)
+            print(f"repeat {rep}: {w} worker(s): {r['cases_wall_s']:.1f} s for {r['cases']} cases "
+                  f"(start-up {r['startup_s']:.1f} s), case median {r['case_wall_median_s']:.2f} s, "
+                  f"cpu/wall {r['cpu_over_wall']:.2f}, cores obtained {r['cores_obtained']:.2f}, overhead {100 * r['overhead_share']:.1f} %", flush=True)
+    speedups = [a["cases_wall_s"] / b["cases_wall_s"] for a, b in zip(runs[1], runs[2])]
+    probe = [Case(f"p{i}", {"x": float(i)}, i) for i in range(args.probe_cases)]
+    pr = {w: _run(probe_case, probe, w) for w in (1, 2)}
+    for w, r in pr.items():
+        print(f"probe, {w} worker(s): {r['cases']} trivial cases in {r['cases_wall_s']:.2f} s: "
+              f"{r['engine_ms_per_case']:.1f} ms of worker time per case outside the case", flush=True)
+    median_case = statistics.median(r["case_wall_median_s"] for r in runs[1] + runs[2])
+    out = {
+        "machine": f"{os.cpu_count()} cores, shared with other jobs (load average at the end: "
+                   f"{os.getloadavg()[0]:.1f})",
+        "command": " ".join([sys.executable, *sys.argv]),
+        "speedup_2_over_1": speedups, "speedup_median": statistics.median(speedups),
+        "goal_speedup": 1.8,
+        "overhead_share_1_worker": [r["overhead_share"] for r in runs[1]],
+        "overhead_share_2_workers": [r["overhead_share"] for r in runs[2]],
+        "goal_overhead_share": 0.05,
+        "probe_engine_ms_per_case": {w: r["engine_ms_per_case"] for w, r in pr.items()},
+        "probe_ms_over_median_case": {w: 1e-3 * r["engine_ms_per_case"] / median_case for w, r in pr.items()},
+        "runs": runs, "probe_runs": pr,
+    }
+    RESULTS.mkdir(exist_ok=True)
+    save_json(out, RESULTS / "campaign.json")
+    def pct(rs):
+        return ", ".join(f"{100 * r['overhead_share']:.1f}" for r in rs)
+
+    print(f"speed-up 2 over 1 worker: {', '.join(f'{s:.2f}' for s in speedups)} (goal >= 1.8); overhead "
+          f"1 worker {pct(runs[1])} %, 2 workers {pct(runs[2])} % (goal <= 5 %); wrote {RESULTS / 'campaign.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
