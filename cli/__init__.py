@@ -38,6 +38,7 @@ from pathlib import Path
 
 from singletrack._optional import EXTRAS
 from singletrack.cli import (
+    campaign,
     closed_loop,
     compare,
     contact,
@@ -59,7 +60,7 @@ __all__ = ["main", "build_parser", "COMMANDS"]
 #: Optional packages -> the extra of pyproject.toml that installs them.
 
 #: The command modules, in the order of ``singletrack --help``.
-COMMANDS = (simulate, closed_loop, compare, maneuver, topp, contact, doa, estimate, params, whipple)
+COMMANDS = (simulate, closed_loop, compare, campaign, maneuver, topp, contact, doa, estimate, params, whipple)
 
 
 def build_parser() -> argparse.ArgumentParser:
