@@ -148,8 +148,11 @@ class NMPCOptions:
     mode : {"nlp", "rti"}
     solver : {"ipopt", "fatrop"}
         NLP solver of mode "nlp".
-    qpsol : {"osqp", "qrqp", "qpoases"}
-        QP solver of mode "rti" (a `casadi.conic` plugin).
+    qpsol : {"hpipm", "osqp", "qrqp", "qpoases", "proxqp"}
+        QP solver of mode "rti" (a `casadi.conic` plugin).  "hpipm" solves the QP in OCP form (the
+        previous control lifted into the state, `singletrack.mpc.nmpc.riccati`) with HPIPM's Riccati
+        interior point; the others the QP over the original variables (OSQP warm-started with the
+        previous multipliers).
     max_iter : int
         Iteration cap of mode "nlp".
     substeps : int
@@ -189,6 +192,10 @@ class NMPCOptions:
         Compile the structured QP data to C with the machine's C compiler (cached,
         `singletrack.codegen.compile_function`; gcc -O1 ~5 s at N = 40 the first time); without a
         compiler the QP data run in CasADi's virtual machine.  Ignored for ``qp_data="monolithic"``.
+    hpipm_options : dict
+        Entries of HPIPM's option dict (casadi's ``hpipm``, e.g. ``{"warm_start": 1}``; stored as a
+        sorted tuple of pairs) over
+        `singletrack.mpc.nmpc.riccati.HPIPM_DEFAULTS`; used with ``qpsol="hpipm"`` only.
     weights : NMPCWeights
     limits : NMPCLimits
     """
@@ -197,7 +204,7 @@ class NMPCOptions:
     dt: float = 0.05
     mode: Literal["nlp", "rti"] = "rti"
     solver: Literal["ipopt", "fatrop"] = "ipopt"
-    qpsol: Literal["osqp", "qrqp", "qpoases"] = "osqp"
+    qpsol: Literal["hpipm", "osqp", "qrqp", "qpoases", "proxqp"] = "osqp"
     max_iter: int = 200
     substeps: int = 4
     load_constraints: bool = False
@@ -211,6 +218,7 @@ class NMPCOptions:
     qp_tolerance: float = 1e-4
     qp_data: Literal["structured", "monolithic"] = "structured"
     codegen: bool = True
+    hpipm_options: tuple = ()
     weights: NMPCWeights = field(default_factory=NMPCWeights)
     limits: NMPCLimits = field(default_factory=NMPCLimits)
 
@@ -219,7 +227,7 @@ class NMPCOptions:
         positive("NMPCOptions.dt", self.dt, unit="s")
         one_of("NMPCOptions.mode", self.mode, ("nlp", "rti"))
         one_of("NMPCOptions.solver", self.solver, ("ipopt", "fatrop"))
-        one_of("NMPCOptions.qpsol", self.qpsol, ("osqp", "qrqp", "qpoases"))
+        one_of("NMPCOptions.qpsol", self.qpsol, ("hpipm", "osqp", "qrqp", "qpoases", "proxqp"))
         one_of("NMPCOptions.hessian", self.hessian, ("auto", "exact", "limited-memory", "gauss-newton"))
         if self.hessian == "gauss-newton" and self.mode != "rti":
             raise ConfigError("NMPCOptions.hessian = 'gauss-newton' needs mode = 'rti'; "
@@ -237,6 +245,15 @@ class NMPCOptions:
         if not isinstance(self.codegen, bool):
             raise ConfigError(f"NMPCOptions.codegen = {self.codegen!r}; accepted: True, False")
         nonnegative("NMPCOptions.max_cpu_time", self.max_cpu_time, unit="s")
+        if self.qpsol == "hpipm" and self.mode == "rti" and self.qp_data != "structured":
+            raise ConfigError(f"NMPCOptions.qpsol = 'hpipm' with qp_data = {self.qp_data!r}; accepted: "
+                              "qp_data = 'structured' (the QP in OCP form is built from the stage blocks)")
+        ho = self.hpipm_options
+        if isinstance(ho, dict):  # stored as sorted pairs: the options stay hashable
+            object.__setattr__(self, "hpipm_options", tuple(sorted(ho.items())))
+        elif not (isinstance(ho, tuple) and all(isinstance(e, tuple) and len(e) == 2 and isinstance(e[0], str)
+                                                for e in ho)):
+            raise ConfigError(f"NMPCOptions.hpipm_options = {ho!r}; accepted: a dict of HPIPM options")
 
     @property
     def resolved_hessian(self) -> str:

@@ -13,7 +13,8 @@ A receding-horizon controller keeps a plan ``w = (x_0, u_0, ..., x_N)`` of a
    (``info["fallback"]``) and counts it (``info["failures"]``); it never returns NaN;
 5. **clip** the control to the actuator limits (`NMPCLimits.actuators`, by control name);
 6. **info**: ``solve_time`` (s), ``iterations``, ``status``, ``success``, ``fallback``,
-   ``failures``, ``cost`` (NaN without a solution), plus the subclass's entries.
+   ``failures``, ``cost`` (NaN without a solution), in mode "rti" the split of the step into
+   ``qp_data_time`` and ``qp_time`` (wall, s), plus the subclass's entries.
 
 At `reset` the first plan is built by the subclass and, in mode ``"rti"``, refined by up to
 `NMPCOptions.init_iterations` Gauss-Newton steps (the initial-plan loop).
@@ -171,7 +172,7 @@ class RecedingHorizonController:
             self._dynamics(), lbx.size, lbu.size, o.horizon, self._nq, self._residuals, self._path_constraints,
             lbx, ubx, lbu, ubu, mode=o.mode, solver=o.solver, qpsol=o.qpsol, max_iter=o.max_iter,
             regularization=o.regularization, qp_tolerance=o.qp_tolerance, max_cpu_time=o.max_cpu_time,
-            hessian=o.resolved_hessian, qp_data=o.qp_data, codegen=o.codegen,
+            hessian=o.resolved_hessian, qp_data=o.qp_data, codegen=o.codegen, hpipm_options=dict(o.hpipm_options),
             stage_jacobian=self._dynamics_jacobian() if structured else None)
 
     # ------------------------------------------------------------------ plans and parameters
@@ -290,6 +291,7 @@ class RecedingHorizonController:
         info = {"solve_time": solve_time, "iterations": st["iterations"], "status": st["status"],
                 "success": ok, "fallback": not ok, "failures": self.failures,
                 "cost": st["cost"] if ok else float("nan")}
+        info.update({k: st[k] for k in ("qp_data_time", "qp_time") if k in st})  # RTI: the step's split, s
         info.update(self._finish_step(t, x, node0, st))
         return u, info
 

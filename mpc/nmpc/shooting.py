@@ -36,6 +36,8 @@ interface), so OSQP stays.
 
 from __future__ import annotations
 
+import time
+
 import casadi as ca
 import numpy as np
 
@@ -86,7 +88,8 @@ class MultipleShootingProblem:
                  lbx=None, ubx=None, lbu=None, ubu=None, *, mode: str = "rti", solver: str = "ipopt",
                  qpsol: str = "osqp", max_iter: int = 200, regularization: float = 0.0, qp_tolerance: float = 1e-6,
                  max_cpu_time: float = 0.0, hessian: str = "auto", qp_data: str = "structured",
-                 stage_jacobian: ca.Function | None = None, codegen: bool = False) -> None:
+                 stage_jacobian: ca.Function | None = None, codegen: bool = False,
+                 hpipm_options: dict | None = None) -> None:
         one_of("MultipleShootingProblem.qp_data", qp_data, ("structured", "monolithic"))
         self.nx, self.nu, self.N, self.mode = nx, nu, N, mode
         structured = mode == "rti" and qp_data == "structured"
@@ -101,6 +104,7 @@ class MultipleShootingProblem:
         xs, us = ca.SX.sym("x", nx), ca.SX.sym("u", nu)  # one stage's symbols (structured QP data)
         xm, q = ca.SX.sym("x_meas", nx), ca.SX.sym("q", nq)
         w, lbw, ubw, g, lbg, ubg = [], [], [], [], [], []
+        stage_rows = [0] * N  # path-constraint rows per stage
         stage_pc = []  # structured: (k, g_k(xs, us)) of the stages with path constraints
         for k in range(N):
             w += [X[k], U[k]]
@@ -117,6 +121,7 @@ class MultipleShootingProblem:
             if path_constraints is not None:
                 pc = path_constraints(k, xs, us) if structured else path_constraints(k, X[k], U[k])
                 if pc is not None:
+                    stage_rows[k] = int(pc[0].numel())
                     if structured:
                         stage_pc.append((k, pc[0]))
                     else:
@@ -131,14 +136,24 @@ class MultipleShootingProblem:
         self.lbw, self.ubw = np.concatenate(lbw), np.concatenate(ubw)
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
         self.nw, self.ng = int(W.numel()), int(self.lbg.size)
+        self._np = int(Pm.numel())
         self.cost = ca.Function("nmpc_cost", [W, Pm], [ca.sumsqr(R)])
         self.codegen = False  # True once the QP data run as compiled C
         self._qp_duals, self._warm_duals = None, False
+        self.lifted = None  # the QP in OCP form (qpsol 'hpipm')
         if mode == "rti":
+            if qpsol == "hpipm":
+                if not structured:
+                    raise ConfigError("MultipleShootingProblem: qpsol = 'hpipm' needs qp_data = 'structured'; "
+                                      f"got qp_data = {qp_data!r}")
+                self.lifted = self._lifted_qp(stage_jacobian or self._ad_stage(step, xs, us), stage_pc, xs, us,
+                                              W, Pm, R, regularization, stage_rows, hpipm_options)
+                if codegen:
+                    self.codegen = self.lifted.compile()
             if structured:
                 fast = self._structured_qp_data(step, stage_jacobian, stage_pc, xs, us, W, Pm, R, regularization)
                 self.qp_data = fast
-                if codegen:
+                if codegen and self.lifted is None:  # with HPIPM this is the backup QP's data only
                     from singletrack.codegen import compile_function
                     compiled = compile_function(fast)
                     if compiled is not None:
@@ -164,7 +179,10 @@ class MultipleShootingProblem:
                 qopts = {"printLevel": "none", "error_on_fail": False, "sparse": True}
             else:
                 qopts = {"print_iter": False, "print_header": False, "error_on_fail": False}
-            self.qp = ca.conic("nmpc_qp", qpsol, {"h": Hs, "a": Asp}, qopts)
+            if self.lifted is not None:
+                self.qp = self.lifted.solver
+            else:
+                self.qp = ca.conic("nmpc_qp", qpsol, {"h": Hs, "a": Asp}, qopts)
         else:
             G = ca.vertcat(*g)
             nlp = {"x": W, "f": ca.sumsqr(R), "g": G, "p": Pm}
@@ -192,34 +210,13 @@ class MultipleShootingProblem:
         """
         nx, nu, N, nw = self.nx, self.nu, self.N, self.nw
         if stage_jacobian is None:  # AD of the user's step (expanded: larger code than rk4_sensitivities)
-            xn = step(xs, us)
-            stage_jacobian = ca.Function("ms_stage", [xs, us], [xn, ca.jacobian(xn, xs), ca.jacobian(xn, us)],
-                                         {"cse": True})
-        if (stage_jacobian.n_in() != 2 or stage_jacobian.n_out() != 3 or stage_jacobian.size_in(0) != (nx, 1)
-                or stage_jacobian.size_in(1) != (nu, 1) or stage_jacobian.size_out(1) != (nx, nx)
-                or stage_jacobian.size_out(2) != (nx, nu)):
-            raise ConfigError("MultipleShootingProblem: stage_jacobian must map (x (nx,1), u (nu,1)) to "
-                              "(x_next (nx,1), dx_next/dx (nx,nx), dx_next/du (nx,nu))")
+            stage_jacobian = self._ad_stage(step, xs, us)
+        self._check_stage_jacobian(stage_jacobian)
+        Wm, Pmx, blocks = self._stage_blocks(stage_jacobian, stage_pc, xs, us)
+        Xm, Fn, Fx, Fu, gap, pc_out = blocks
         Jr = ca.jacobian(R, W)
         H = 2 * ca.mtimes(Jr.T, Jr) + 2 * regularization * ca.SX.eye(nw)
         cost = ca.Function("ms_cost", [W, Pm], [H, 2 * ca.mtimes(Jr.T, R), ca.sumsqr(R)], {"cse": True})
-        groups: dict[str, tuple[ca.Function, list[int]]] = {}
-        for k, gk in stage_pc:
-            fk = ca.Function("ms_path", [xs, us], [gk, ca.jacobian(gk, xs), ca.jacobian(gk, us)], {"cse": True})
-            groups.setdefault(fk.serialize(), (fk, []))[1].append(k)
-        Wm, Pmx = ca.MX.sym("w", nw), ca.MX.sym("p", Pm.numel())
-        body = ca.reshape(Wm[: N * (nx + nu)], nx + nu, N)
-        Xm, Um, XN = body[:nx, :], body[nx:, :], Wm[N * (nx + nu):]
-        Fn, Fx, Fu = stage_jacobian.map(N, "serial")(Xm, Um)
-        gap = ca.horzcat(Xm[:, 1:], XN) - Fn
-        pc_out = {}
-        for fk, ks in groups.values():
-            if len(ks) == 1:
-                pc_out[ks[0]] = fk(Xm[:, ks[0]], Um[:, ks[0]])
-                continue
-            Gp, Cx, Cu = fk.map(len(ks), "serial")(Xm[:, ks], Um[:, ks])
-            for i, k in enumerate(ks):
-                pc_out[k] = (Gp[:, i], Cx[:, i * nx:(i + 1) * nx], Cu[:, i * nu:(i + 1) * nu])
         grows = [Wm[:nx] - Pmx[:nx]]
         arows = [ca.horzcat(ca.MX.eye(nx), ca.MX(nx, nw - nx))]
         for k in range(N):
@@ -235,6 +232,49 @@ class MultipleShootingProblem:
         Hc, grad, J = cost(Wm, Pmx)
         return ca.Function("nmpc_qp_data_structured", [Wm, Pmx], [Hc, grad, ca.vertcat(*arows), ca.vertcat(*grows), J],
                            ["w", "p"], ["H", "g", "A", "G", "J"])
+
+    @staticmethod
+    def _ad_stage(step, xs, us) -> ca.Function:
+        """``(x, u) -> (F, dF/dx, dF/du)`` by AD of ``step``."""
+        xn = step(xs, us)
+        return ca.Function("ms_stage", [xs, us], [xn, ca.jacobian(xn, xs), ca.jacobian(xn, us)], {"cse": True})
+
+    def _lifted_qp(self, stage_jacobian, stage_pc, xs, us, W, Pm, R, regularization, stage_rows, hpipm_options):
+        """The RTI QP in OCP form for HPIPM (`singletrack.mpc.nmpc.riccati.LiftedQP`)."""
+        from singletrack.mpc.nmpc.riccati import LiftedQP
+        self._check_stage_jacobian(stage_jacobian)
+        Wm, Pmx, blocks = self._stage_blocks(stage_jacobian, stage_pc, xs, us)
+        return LiftedQP(self, Wm, Pmx, blocks, W, Pm, R, regularization, stage_rows, hpipm_options)
+
+    def _check_stage_jacobian(self, stage_jacobian) -> None:
+        nx, nu = self.nx, self.nu
+        if (stage_jacobian.n_in() != 2 or stage_jacobian.n_out() != 3 or stage_jacobian.size_in(0) != (nx, 1)
+                or stage_jacobian.size_in(1) != (nu, 1) or stage_jacobian.size_out(1) != (nx, nx)
+                or stage_jacobian.size_out(2) != (nx, nu)):
+            raise ConfigError("MultipleShootingProblem: stage_jacobian must map (x (nx,1), u (nu,1)) to "
+                              "(x_next (nx,1), dx_next/dx (nx,nx), dx_next/du (nx,nu))")
+
+    def _stage_blocks(self, stage_jacobian, stage_pc, xs, us):
+        """MX symbols ``w``, ``p`` and the mapped stage blocks ``(X, F, dF/dx, dF/du, gap, path rows)``."""
+        nx, nu, N, nw = self.nx, self.nu, self.N, self.nw
+        groups: dict[str, tuple[ca.Function, list[int]]] = {}
+        for k, gk in stage_pc:
+            fk = ca.Function("ms_path", [xs, us], [gk, ca.jacobian(gk, xs), ca.jacobian(gk, us)], {"cse": True})
+            groups.setdefault(fk.serialize(), (fk, []))[1].append(k)
+        Wm, Pmx = ca.MX.sym("w", nw), ca.MX.sym("p", self._np)
+        body = ca.reshape(Wm[: N * (nx + nu)], nx + nu, N)
+        Xm, Um, XN = body[:nx, :], body[nx:, :], Wm[N * (nx + nu):]
+        Fn, Fx, Fu = stage_jacobian.map(N, "serial")(Xm, Um)
+        gap = ca.horzcat(Xm[:, 1:], XN) - Fn
+        pc_out = {}
+        for fk, ks in groups.values():
+            if len(ks) == 1:
+                pc_out[ks[0]] = fk(Xm[:, ks[0]], Um[:, ks[0]])
+                continue
+            Gp, Cx, Cu = fk.map(len(ks), "serial")(Xm[:, ks], Um[:, ks])
+            for i, k in enumerate(ks):
+                pc_out[k] = (Gp[:, i], Cx[:, i * nx:(i + 1) * nx], Cu[:, i * nu:(i + 1) * nu])
+        return Wm, Pmx, (Xm, Fn, Fx, Fu, gap, pc_out)
 
     def reset_warm_start(self) -> None:
         """Forget the previous QP's multipliers (a new run must not warm-start from another one)."""
@@ -259,12 +299,24 @@ class MultipleShootingProblem:
             ``w + d``; None if the QP failed or its step is not finite.
         stats : dict
             ``status`` (the QP's return status), ``success``, ``cost`` (at ``w``, before the step),
-            ``iterations`` (QP iterations when reported).
+            ``iterations`` (QP iterations when reported), and the wall and process-CPU times of the
+            QP data evaluation and of the QP solve (``qp_data_time``, ``qp_time``, ``qp_data_cpu``,
+            ``qp_cpu``; s).
         """
-        H, grad, A, G, J = self.qp_data(w, p)
-        Gv = np.array(G).ravel()
-        args = dict(h=H, g=grad, a=A, lba=self.lbg - Gv, uba=self.ubg - Gv, lbx=self.lbw - w, ubx=self.ubw - w)
-        if self._qp_duals is not None:  # the previous QP's multipliers (OSQP: warm_start_dual)
+        t0, c0 = time.perf_counter(), time.process_time()
+        lifted = self.lifted if qp is None else None
+        if lifted is not None:  # HPIPM on the QP in OCP form; the step of the original variables is d[lift]
+            H, grad, A, G, J = lifted.data(w, p)
+            Gv = np.array(G).ravel()
+            lbx, ubx, lba, uba = lifted.bounds(w, p, Gv)
+            args = dict(h=H, g=grad, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
+        else:
+            H, grad, A, G, J = self.qp_data(w, p)
+            Gv = np.array(G).ravel()
+            args = dict(h=H, g=grad, a=A, lba=self.lbg - Gv, uba=self.ubg - Gv, lbx=self.lbw - w, ubx=self.ubw - w)
+        t1, c1 = time.perf_counter(), time.process_time()
+        # the previous QP's multipliers (OSQP: warm_start_dual; never into another QP's form)
+        if self._qp_duals is not None and (self.lifted is None or qp is None):
             args["lam_a0"], args["lam_x0"] = self._qp_duals
         qp = self.qp if qp is None else qp
         try:
@@ -272,13 +324,18 @@ class MultipleShootingProblem:
             st = qp.stats()
             status = str(st.get("return_status", ""))
             d = np.array(sol["x"]).ravel()
+            if lifted is not None:
+                d = d[lifted.lift]
             ok = bool(st.get("success", False)) and bool(np.all(np.isfinite(d)))
         except RuntimeError as exc:  # a QP crash is a failed step, not an exception to the loop
             st, status, ok, d = {}, f"exception: {exc}", False, None
-        self._qp_duals = (sol["lam_a"], sol["lam_x"]) if ok and self._warm_duals else None
+        if self.lifted is None or qp is self.qp:
+            self._qp_duals = (sol["lam_a"], sol["lam_x"]) if ok and self._warm_duals else None
+        t2, c2 = time.perf_counter(), time.process_time()
         iters = st.get("iter_count", st.get("n_iter", -1))
         info = {"status": status, "success": ok, "cost": float(J),
-                "iterations": int(iters if iters is not None else -1)}
+                "iterations": int(iters if iters is not None else -1),
+                "qp_data_time": t1 - t0, "qp_time": t2 - t1, "qp_data_cpu": c1 - c0, "qp_cpu": c2 - c1}
         return (w + d if ok else None), info
 
     def solve_nlp(self, w: np.ndarray, p: np.ndarray, lam_g=None) -> tuple[np.ndarray | None, dict]:
