@@ -1,6 +1,13 @@
-"""Per-step solve time of the NMPC: RTI (one Gauss-Newton QP, OSQP) versus the full Ipopt NLP, one process.
+"""Per-step solve time of the NMPC: RTI (one Gauss-Newton QP; OSQP or HPIPM) versus the full Ipopt NLP, one process.
 
-RTI runs three ways in the same process (the machine is shared and noisy, so compare the ratios):
+The QP solvers (issue 16): ``rti_osqp`` (the QP over the original variables, OSQP warm-started) and
+``rti_hpipm`` (the QP in OCP form, previous control lifted into the state, HPIPM's Riccati interior
+point through `casadi.conic` with N, nx, nu, ng given) run the same closed loop, then replay the same
+linearization points interleaved (``paired``), and iterate RTI to convergence from ten of them
+(``converged_plans``: same plans?).  The acados numbers of issue 16 come from another run and are
+compared as such (``cross_run_*``).  ``--quick`` runs only these two.
+
+RTI also runs two older ways in the same process (the machine is shared and noisy, so compare the ratios):
 ``rti_monolithic`` (the first implementation: the whole-horizon SX graph differentiated at once, in
 CasADi's VM), ``rti_structured_vm`` (one stage function with RK4 forward sensitivities, mapped over
 the N stages, VM) and ``rti_osqp`` (the default: the same compiled to C, `singletrack.codegen`).
@@ -17,8 +24,8 @@ substeps), N = 40, dt = 0.05 s, 4 RK4 substeps.  RTI runs ``--rti-time`` s of cl
 ``--nlp-time`` s (it is ~100x slower than real time).  Times are wall-clock ``perf_counter`` around
 the solver call, on whatever load the machine has (2 shared cores).
 
-Run: ``.venv/bin/python bench/nmpc.py [--scenario eight-tracking] [--rti-time 6] [--nlp-time 0.2]``;
-writes ``bench/results/nmpc.json``.
+Run: ``.venv/bin/python bench/nmpc.py [--scenario eight-tracking] [--rti-time 6] [--nlp-time 0.2] [--quick]``;
+writes ``bench/results/nmpc.json`` (``nmpc_quick.json`` with ``--quick``).
 """
 
 from __future__ import annotations
@@ -72,17 +79,20 @@ def run(name: str, options: NMPCOptions, t_final: float) -> dict:
     t0 = time.perf_counter()
     ctrl = NMPCTracking(motorcycle(tire=PREDICTION_TIRE.get(spec.tire, spec.tire)), reference, options)
     build = time.perf_counter() - t0
-    rec = {"step": [], "step_cpu": [], "qp_data": [], "qp": [], "points": []}
+    rec = {"step": [], "step_cpu": [], "qp_data": [], "qp": [], "cpu_qp_data": [], "cpu_qp": [], "points": []}
     pb = ctrl.problem
     solve = "rti_step" if options.mode == "rti" else "solve_nlp"
     timed_solve = _Timed(getattr(pb, solve), rec["step"], rec["step_cpu"])
 
     def solve_and_record(w, p, *a):
         rec["points"].append((w.copy(), p.copy()))
-        return timed_solve(w, p, *a)
+        out = timed_solve(w, p, *a)
+        if "qp_data_time" in out[1]:  # the step's split as rti_step measures it (wall and CPU)
+            for k in ("qp_data", "qp"):
+                rec[k].append(out[1][f"{k}_time"])
+                rec[f"cpu_{k}"].append(out[1][f"{k}_cpu"])
+        return out
     setattr(pb, solve, solve_and_record)
-    if options.mode == "rti":  # split the step (the wrappers add ~1 us)
-        pb.qp_data, pb.qp = _Timed(pb.qp_data, rec["qp_data"]), _Timed(pb.qp, rec["qp"])
     reset = ctrl.reset
 
     def reset_and_clear(*a):  # the reset's Gauss-Newton iterations are not closed-loop steps
@@ -105,7 +115,9 @@ def run(name: str, options: NMPCOptions, t_final: float) -> dict:
             "max_step_s": float(st.max()), "fraction_of_period_median": float(np.median(st)) / CONTROL_PERIOD,
             "cpu_median_step_s": cpu["median"], "cpu_p95_step_s": cpu["p95"], "cpu_max_step_s": cpu["max"],
             "cpu_fraction_of_period_median": cpu["median"] / CONTROL_PERIOD,
-            **{f"{k}_{q}_s": v for k in ("qp_data", "qp") if rec[k] for q, v in _stats(rec[k]).items()},
+            **{f"{k}_{q}_s": v for k in ("qp_data", "qp", "cpu_qp_data", "cpu_qp") if rec[k]
+               for q, v in _stats(rec[k]).items()},
+            "rms_error_m": float(np.sqrt(np.mean(e**2))),
             "max_error_m": float(e.max()), "fallbacks": int(ds.info_failures.values[-1]),
             "_problem": pb, "_points": rec["points"]}
 
@@ -113,32 +125,92 @@ def run(name: str, options: NMPCOptions, t_final: float) -> dict:
 def paired(problems: dict, points: list) -> dict:
     """Replay the same (w, p) sequence through each problem, interleaved point by point.
 
-    Each variant sees the same linearization points in the same order (its own OSQP warm start),
-    and the variants alternate within microseconds, so slow changes of the machine's load cancel
-    in the per-point ratios.  Returns per-variant medians (wall, CPU) and the medians of the per-point
-    ratios against the first variant.
+    Each variant sees the same linearization points in the same order (its own QP warm start),
+    and the variants alternate within milliseconds, so slow changes of the machine's load cancel
+    in the per-point ratios.  Returns per-variant medians and maxima (wall, CPU; the whole step and
+    its QP-data / QP split as `MultipleShootingProblem.rti_step` measures it), the medians of the
+    per-point ratios against the first variant, and the largest difference of the new plans from
+    the first variant's on the same points (the QPs are the same problem).
     """
     names = list(problems)
-    t = {n: {"step": [], "step_cpu": [], "qp_data": []} for n in names}
+    keys = ("step", "step_cpu", "qp_data", "qp", "qp_data_cpu", "qp_cpu")
+    t = {n: {k: [] for k in keys} for n in names}
+    dw = {n: [] for n in names}
     for w, p in points:
+        plans = {}
         for n in names:
             pb = problems[n]
-            t0 = time.perf_counter()
-            pb.qp_data(w, p)
-            t[n]["qp_data"].append(time.perf_counter() - t0)
             c0, t0 = time.process_time(), time.perf_counter()
-            pb.rti_step(w, p)
+            plans[n], st = pb.rti_step(w, p)
             t[n]["step"].append(time.perf_counter() - t0)
             t[n]["step_cpu"].append(time.process_time() - c0)
+            for k in ("qp_data", "qp"):
+                t[n][k].append(st[f"{k}_time"])
+                t[n][f"{k}_cpu"].append(st[f"{k}_cpu"])
+        for n in names:
+            ok = plans[n] is not None and plans[names[0]] is not None
+            dw[n].append(float(np.max(np.abs(plans[n] - plans[names[0]]))) if ok else float("nan"))
     base = names[0]
     out = {}
     for n in names:
         out[n] = {f"{k}_median_s": float(np.median(v)) for k, v in t[n].items()}
         out[n].update({f"{k}_max_s": float(np.max(v)) for k, v in t[n].items()})
+        out[n]["max_plan_difference"] = float(np.nanmax(dw[n]))
+        out[n]["failed_points"] = int(np.sum(np.isnan(dw[n])))
         if n != base:
             out[n].update({f"{base}_over_this_{k}_median": float(np.median(np.array(t[base][k]) / np.array(v)))
                            for k, v in t[n].items()})
     return out
+
+
+def converged_plans(problems: dict, points: list, iterations: int = 30) -> dict:
+    """RTI iterated to convergence (step < 1e-9 or `iterations`) from the same points by each problem.
+
+    The fixed point of the Gauss-Newton iteration is the NLP's solution, whichever QP solver
+    computes the steps; the largest difference from the first variant's converged plan tells
+    whether the solvers give the same plans.
+    """
+    names = list(problems)
+    diffs = {n: [] for n in names[1:]}
+    for w0, p in points:
+        plans = {}
+        for n in names:
+            pb, w = problems[n], w0
+            pb.reset_warm_start()
+            for _ in range(iterations):
+                w_new, _st = pb.rti_step(w, p)
+                if w_new is None:
+                    break
+                done = np.max(np.abs(w_new - w)) < 1e-9
+                w = w_new
+                if done:
+                    break
+            plans[n] = w
+            pb.reset_warm_start()
+        for n in names[1:]:
+            diffs[n].append(float(np.max(np.abs(plans[n] - plans[names[0]]))))
+    return {n: {"max": float(np.max(v)), "median": float(np.median(v)), "points": len(v)} for n, v in diffs.items()}
+
+
+#: The outside measurement of issue 16 (acados SQP_RTI + HPIPM, partial condensing 10, same problem and
+#: closed loop, another run on this machine under load): RTI step medians, s.  acados is not installed
+#: here, so ratios against these are cross-run comparisons, not in-process ratios.
+ACADOS_ISSUE16 = {"wall_median_s": 16.4e-3, "cpu_median_s": 11.5e-3, "sensitivities_s": (12e-3, 13e-3),
+                  "hpipm_s": (2.0e-3, 2.5e-3)}
+#: Our RTI + OSQP in the same outside run (issue 16): wall / CPU medians, s.
+OSQP_ISSUE16 = {"wall_median_s": 14.4e-3, "cpu_median_s": 9.8e-3}
+
+
+def _line(name: str, r: dict) -> str:
+    split = (f"  [qp_data {1e3 * r['qp_data_median_s']:.2f} ms (cpu {1e3 * r['cpu_qp_data_median_s']:.2f}), "
+             f"qp {1e3 * r['qp_median_s']:.2f} ms (cpu {1e3 * r['cpu_qp_median_s']:.2f}, max "
+             f"{1e3 * r['cpu_qp_max_s']:.2f})]" if "qp_median_s" in r else "")
+    return (f"{name:17s} steps {r['steps']:4d}  wall median {1e3 * r['median_step_s']:7.2f} ms  "
+            f"p95 {1e3 * r['p95_step_s']:7.2f}  max {1e3 * r['max_step_s']:7.2f} "
+            f"({r['fraction_of_period_median']:.3f} x period)  cpu median {1e3 * r['cpu_median_step_s']:7.2f} ms  "
+            f"p95 {1e3 * r['cpu_p95_step_s']:7.2f}  max {1e3 * r['cpu_max_step_s']:7.2f}{split}  "
+            f"rms err {r['rms_error_m']:.4f} m  max err {r['max_error_m']:.3f} m  fallbacks {r['fallbacks']}  "
+            f"{r['termination']} at {r['t_final_s']:.2f} s  build {r['build_s']:.1f} s")
 
 
 def main() -> None:
@@ -146,47 +218,60 @@ def main() -> None:
     ap.add_argument("--scenario", default="eight-tracking", choices=sorted(scenarios.SCENARIOS))
     ap.add_argument("--rti-time", type=float, default=6.0)
     ap.add_argument("--nlp-time", type=float, default=0.2)
+    ap.add_argument("--quick", action="store_true", help="only the OSQP and HPIPM RTI variants (no VM, monolithic, Ipopt)")
     args = ap.parse_args()
-    runs = {"rti_osqp": run(args.scenario, NMPCOptions(mode="rti"), args.rti_time),
-            "rti_structured_vm": run(args.scenario, NMPCOptions(mode="rti", codegen=False), args.rti_time),
-            "rti_monolithic": run(args.scenario, NMPCOptions(mode="rti", qp_data="monolithic"), args.rti_time),
-            "full_ipopt": run(args.scenario, NMPCOptions(mode="nlp", solver="ipopt"), args.nlp_time)}
+    variants = {"rti_osqp": NMPCOptions(mode="rti", qpsol="osqp"),
+                "rti_hpipm": NMPCOptions(mode="rti", qpsol="hpipm")}
+    if not args.quick:
+        variants.update({"rti_structured_vm": NMPCOptions(mode="rti", qpsol="osqp", codegen=False),
+                         "rti_monolithic": NMPCOptions(mode="rti", qpsol="osqp", qp_data="monolithic")})
+    runs = {n: run(args.scenario, o, args.rti_time) for n, o in variants.items()}
+    if not args.quick:
+        runs["full_ipopt"] = run(args.scenario, NMPCOptions(mode="nlp", solver="ipopt"), args.nlp_time)
     for name, r in runs.items():
-        split = (f"  [qp_data {1e3 * r['qp_data_median_s']:.2f} ms, qp {1e3 * r['qp_median_s']:.2f} ms]"
-                 if "qp_median_s" in r else "")
-        print(f"{name:17s} steps {r['steps']:4d}  wall median {1e3 * r['median_step_s']:7.2f} ms  "
-              f"p95 {1e3 * r['p95_step_s']:7.2f}  max {1e3 * r['max_step_s']:7.2f} "
-              f"({r['fraction_of_period_median']:.3f} x period)  cpu median {1e3 * r['cpu_median_step_s']:7.2f} ms  "
-              f"p95 {1e3 * r['cpu_p95_step_s']:7.2f}  max {1e3 * r['cpu_max_step_s']:7.2f} "
-              f"({r['cpu_fraction_of_period_median']:.3f} x period){split}  max err {r['max_error_m']:.3f} m  "
-              f"fallbacks {r['fallbacks']}  {r['termination']} at {r['t_final_s']:.2f} s  build {r['build_s']:.1f} s")
-    problems = {n: runs[n].pop("_problem") for n in ("rti_monolithic", "rti_structured_vm", "rti_osqp")}
+        print(_line(name, r))
+    problems = {n: runs[n].pop("_problem") for n in variants}
     points = runs["rti_osqp"]["_points"]
     for r in runs.values():
         r.pop("_points", None)
         r.pop("_problem", None)
-    for pb in problems.values():  # the closed-loop timing wrappers off
+    for pb in problems.values():  # the closed-loop timing wrapper off
         del pb.rti_step  # the instance attribute: the class method again
-        pb.qp_data, pb.qp = pb.qp_data.fn, pb.qp.fn
     pair = paired(problems, points[:: max(1, len(points) // 100)])
     for n, r in pair.items():
-        print(f"paired {n:17s} step wall {1e3 * r['step_median_s']:7.2f} ms  "
-              f"cpu {1e3 * r['step_cpu_median_s']:7.2f} ms  "
-              f"qp_data {1e3 * r['qp_data_median_s']:7.2f} ms" + "".join(
-                  f"  {k.split('_over_this_')[1]} {v:.1f}x" for k, v in r.items() if "_over_this_" in k))
-    rti, full, mono = runs["rti_osqp"], runs["full_ipopt"], runs["rti_monolithic"]
-    speedup = {f"{c}{q}": mono[f"{c}{q}_step_s"] / rti[f"{c}{q}_step_s"]
-               for c in ("", "cpu_") for q in ("median", "p95", "max")}
-    print("monolithic / default RTI step time: " + ", ".join(f"{q} {v:.1f}x" for q, v in speedup.items()))
+        print(f"paired {n:17s} step wall {1e3 * r['step_median_s']:7.2f} ms (max {1e3 * r['step_max_s']:6.2f})  "
+              f"cpu {1e3 * r['step_cpu_median_s']:7.2f} ms (max {1e3 * r['step_cpu_max_s']:6.2f})  "
+              f"qp_data cpu {1e3 * r['qp_data_cpu_median_s']:6.2f} ms  qp cpu {1e3 * r['qp_cpu_median_s']:6.2f} ms  "
+              f"max |plan - rti_osqp's| {r['max_plan_difference']:.1e}" + "".join(
+                  f"  {k.split('_over_this_')[1]} {v:.2f}x" for k, v in r.items() if "_over_this_" in k))
+    conv = converged_plans({n: problems[n] for n in ("rti_osqp", "rti_hpipm")}, points[:: max(1, len(points) // 10)])
+    print("converged RTI plans, max |hpipm - osqp|: " + ", ".join(f"{k} {v:.1e}" for k, v in conv["rti_hpipm"].items()))
+    rti, hp = runs["rti_osqp"], runs["rti_hpipm"]
     out = {"scenario": args.scenario, "control_period_s": CONTROL_PERIOD,
+           "machine": "2 cores shared with other jobs; wall times include waiting for a core",
            "rti_median_step_s": rti["median_step_s"], "rti_p95_step_s": rti["p95_step_s"],
            "rti_max_step_s": rti["max_step_s"], "rti_cpu_median_step_s": rti["cpu_median_step_s"],
            "rti_cpu_p95_step_s": rti["cpu_p95_step_s"], "rti_cpu_max_step_s": rti["cpu_max_step_s"],
-           "full_median_step_s": full["median_step_s"],
-           "full_solver": "ipopt", "full_over_rti_median": full["median_step_s"] / rti["median_step_s"],
-           "rti_codegen": rti["codegen"], "monolithic_over_rti": speedup, "paired": pair, "runs": runs}
-    print(f"full / rti median step time: {out['full_over_rti_median']:.1f}")
-    save_json(out, Path(__file__).resolve().parent / "results" / "nmpc.json")
+           "hpipm_over_osqp_closed_loop": {q: hp[f"{c}{q}_step_s"] / rti[f"{c}{q}_step_s"]
+                                           for c in ("", "cpu_") for q in ("median", "max")},
+           "converged_plans_hpipm_vs_osqp": conv, "paired": pair, "runs": runs,
+           "acados_issue16": ACADOS_ISSUE16, "osqp_issue16": OSQP_ISSUE16,
+           "cross_run_acados_over_ours_wall": {n: ACADOS_ISSUE16["wall_median_s"] / runs[n]["median_step_s"]
+                                               for n in variants},
+           "cross_run_acados_over_ours_cpu": {n: ACADOS_ISSUE16["cpu_median_s"] / runs[n]["cpu_median_step_s"]
+                                              for n in variants}}
+    print("hpipm / osqp closed-loop step: " + ", ".join(f"{k} {v:.2f}" for k, v in out["hpipm_over_osqp_closed_loop"].items()))
+    print("cross-run (acados median from issue 16, another run) / ours: wall " + ", ".join(
+        f"{n} {v:.2f}" for n, v in out["cross_run_acados_over_ours_wall"].items()) + "; cpu " + ", ".join(
+        f"{n} {v:.2f}" for n, v in out["cross_run_acados_over_ours_cpu"].items()))
+    if "rti_monolithic" in runs:
+        mono = runs["rti_monolithic"]
+        out["monolithic_over_rti"] = {f"{c}{q}": mono[f"{c}{q}_step_s"] / rti[f"{c}{q}_step_s"]
+                                      for c in ("", "cpu_") for q in ("median", "p95", "max")}
+    if "full_ipopt" in runs:
+        out["full_median_step_s"] = runs["full_ipopt"]["median_step_s"]
+        out["full_over_rti_median"] = runs["full_ipopt"]["median_step_s"] / rti["median_step_s"]
+    save_json(out, Path(__file__).resolve().parent / "results" / ("nmpc_quick.json" if args.quick else "nmpc.json"))
 
 
 if __name__ == "__main__":

@@ -112,7 +112,8 @@ def test_lqr_terminal_cost_gives_the_lqr_first_move():
         return ca.vertcat(*[ca.mtimes(ca.DM(Lq), X[k]) for k in range(N)], *[ca.mtimes(ca.DM(Lr), U[k]) for k in range(N)],
                           ca.mtimes(ca.DM(Lp), X[N]))
 
-    for qpsol, qp_data in (("qrqp", "structured"), ("osqp", "structured"), ("osqp", "monolithic")):
+    for qpsol, qp_data in (("qrqp", "structured"), ("osqp", "structured"), ("osqp", "monolithic"),
+                           ("proxqp", "structured"), ("hpipm", "structured")):
         pb = MultipleShootingProblem(step, 2, 1, N, 0, residuals, lbu=[-100.0], ubu=[100.0], mode="rti",
                                      qpsol=qpsol, regularization=0.0, qp_tolerance=1e-10, qp_data=qp_data)
         x0 = np.array([1.0, -0.5])
@@ -120,7 +121,8 @@ def test_lqr_terminal_cost_gives_the_lqr_first_move():
         assert st["success"], st["status"]
         Xs, Us = pb.split(w)
         assert np.all(np.abs(Us) < 100.0)  # no constraint active
-        # active-set qrqp: machine precision; OSQP: polished solution (exact on the identified active set)
+        # active-set qrqp: machine precision; OSQP: polished solution (exact on the identified active set);
+        # proxqp at eps 1e-10 and HPIPM (no bound active: its interior point ends on the solution) well inside
         assert Us[0, 0] == pytest.approx(float(-(K @ x0)[0]), abs=1e-6)
 
 

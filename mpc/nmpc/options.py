@@ -152,7 +152,8 @@ class NMPCOptions:
         QP solver of mode "rti" (a `casadi.conic` plugin).  "hpipm" solves the QP in OCP form (the
         previous control lifted into the state, `singletrack.mpc.nmpc.riccati`) with HPIPM's Riccati
         interior point; the others the QP over the original variables (OSQP warm-started with the
-        previous multipliers).
+        previous multipliers).  OSQP stays the default: on the eight-tracking QPs HPIPM (through
+        casadi) took 1.5x OSQP's CPU time for the same plans (bench/nmpc.py, shooting.py's notes).
     max_iter : int
         Iteration cap of mode "nlp".
     substeps : int

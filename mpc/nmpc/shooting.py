@@ -11,7 +11,8 @@ Solvers (``mode``):
 * ``"rti"``: real-time iteration, one Gauss-Newton SQP step per sample: the QP
   ``min 1/2 d'(2 J_r'J_r + 2 mu I) d + 2 r'J_r d`` subject to the linearized constraints is built
   by one CasADi function and solved by a `casadi.conic` (OSQP by default, warm-started with the
-  previous multipliers; qrqp, qpOASES); the full step is taken.  A QP that does not report
+  previous multipliers; qrqp, qpOASES, proxqp; HPIPM on the same QP in OCP form,
+  `singletrack.mpc.nmpc.riccati`); the full step is taken.  A QP that does not report
   success, or returns a non-finite step, is a failed step.  The QP data come from ONE stage
   function (RK4 with its forward sensitivities, `singletrack.codegen.rk4_sensitivities`)
   mapped over the N stages and compiled to C (``qp_data``, ``codegen``).
@@ -29,9 +30,22 @@ assembled from the blocks (same numbers to rounding, tests/test_nmpc.py).  In th
 halves the QP-data time; compiled to C (~5 s of gcc -O1 once, cached) it is 37x faster than the
 monolithic VM evaluation (paired replay in bench/nmpc.py, ~1.1-2 ms).  The QP (OSQP, 448 variables,
 406 constraints) then dominates the step: warm-starting its multipliers and rho = 1 cut its CPU time
-from ~3.1 to ~1.7 ms (median over 179 recorded eight-tracking QPs).  HPIPM, with the previous input
-carried as a state to make the input-rate cost stage-wise, took 4.1 ms on the same QPs (CasADi
-interface), so OSQP stays.
+from ~3.1 to ~1.7 ms (median over 179 recorded eight-tracking QPs).
+
+HPIPM with the stage structure given (issue 16, ``qpsol="hpipm"``, `singletrack.mpc.nmpc.riccati`):
+the QP in OCP form (previous control lifted into the state, nx = 8 + 3 from stage 1 on, nu = 3,
+N = 40, 2 slip rows per stage) through `casadi.conic` with N, nx, nu, ng.  Re-measured
+(bench/nmpc.py, one process, 2 loaded cores, paired replay of the same 100 eight-tracking points):
+QP CPU median 6.2 ms against OSQP's 4.0 ms (OSQP 1.5x faster), same QP data (4.2 ms CPU); HPIPM
+takes 11-14 interior-point iterations at ~0.3 ms each plus ~1.2 ms per call (measured with
+iter_max 1..100 on one QP), and casadi's interface hands every free variable to HPIPM as a box of
++-1e8.  Its ``warm_start`` did not cut the iterations (11), "balance"/"robust" modes cost more,
+residual tolerances 1e-4 cut the iterations to 9 but move the steps by 3e-4.  Converged RTI plans
+agree with OSQP's to 4.6e-6 (HPIPM stops at residuals 1e-6), closed loops are the same (rms
+error equal to 4 digits, 0 fallbacks).  On the path-following NMPC (agile-eight, seed 0) HPIPM
+returned status 2 at t = 1.98 s on a QP that OSQP had solved (0 failures in 4 s), and the backup
+proxqp called it infeasible: a fallback.  casadi's HPIPM interface offers no partial condensing.
+So OSQP stays the default and HPIPM is a choice.
 """
 
 from __future__ import annotations
@@ -177,6 +191,9 @@ class MultipleShootingProblem:
                          "warm_start_primal": True, "warm_start_dual": True, "error_on_fail": False}
             elif qpsol == "qpoases":
                 qopts = {"printLevel": "none", "error_on_fail": False, "sparse": True}
+            elif qpsol == "proxqp":  # sparse backend (the QP is 1% dense); eps as OSQP's
+                qopts = {"proxqp": {"max_iter": 1000, "eps_abs": qp_tolerance, "backend": "sparse"},
+                         "error_on_fail": False}
             else:
                 qopts = {"print_iter": False, "print_header": False, "error_on_fail": False}
             if self.lifted is not None:
