@@ -36,10 +36,11 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from singletrack._validate import instance_of
+from singletrack._validate import instance_of, one_of
 from singletrack.errors import ConfigError
 from singletrack.models.core import Model
 from singletrack.ocp.result import OCPResult, status_from_stats
+from singletrack.ocp.stages import build_staged
 from singletrack.ocp.solvers import FATROP_RETURN_FLAGS, SOLVERS, SolverName, fatrop_option_error
 from singletrack.ocp.transcription import TranscriptionOptions, build_interval
 from singletrack.status import SolveStatus
@@ -434,7 +435,8 @@ class OCP:
 
     # ------------------------------------------------------------------ solve
     def solve(self, solver: SolverName = "ipopt", options: Mapping | None = None, initial_guess=None, *,
-              warm_start: bool = True, verbose: bool = False, feasibility_tol: float = 1e-6) -> OCPResult:
+              warm_start: bool = True, verbose: bool = False, feasibility_tol: float = 1e-6,
+              builder: str = "stages") -> OCPResult:
         """Transcribe and solve.
 
         Parameters
@@ -455,6 +457,11 @@ class OCP:
             Let the solver print.
         feasibility_tol : float
             Constraint violation above which a failed solve is reported as infeasible.
+        builder : {"stages", "expanded"}
+            "stages" (default): the NLP from one SX stage function mapped over
+            the intervals (`singletrack.ocp.stages`), never expanded.
+            "expanded": the legacy builder, one MX call per row and the whole
+            NLP expanded to SX (kept for bench/ocp_scale.py's ratios).
 
         Returns
         -------
@@ -468,8 +475,9 @@ class OCP:
         """
         if solver not in SOLVERS:
             raise ConfigError(f"solve: solver = {solver!r}; accepted: {', '.join(map(repr, SOLVERS))}")
+        one_of("solve: builder", builder, ("stages", "expanded"))
         options = dict(options or {})
-        pc = self._build()
+        pc = build_staged(self) if builder == "stages" else self._build()
         nlp, wscale = pc["nlp"], pc["wscale"]
         lbg, ubg = pc["lbg"], pc["ubg"]
         w0 = self._guess_vector(pc, initial_guess) / wscale
@@ -481,7 +489,9 @@ class OCP:
         w0 = np.clip(w0, pc["lbw"], pc["ubw"])
         equality = [bool(lo == hi) for lo, hi in zip(lbg, ubg)]
         # one SX graph evaluates faster than MX calls of SX functions; CVODES steps cannot be expanded
-        expand = not (self.transcription.method == "multiple-shooting" and self.transcription.integrator == "cvodes")
+        # legacy: one SX graph of the whole NLP; CVODES steps cannot be expanded.  Stages: already SX per stage.
+        expand = builder == "expanded" and not (self.transcription.method == "multiple-shooting"
+                                                and self.transcription.integrator == "cvodes")
         if not ca.has_nlpsol(solver):
             return self._failed(pc, w0, solver, f"CasADi build has no nlpsol plugin {solver!r}")
         if solver == "ipopt":

@@ -1,0 +1,184 @@
+"""The OCP's NLP from one stage function mapped over the mesh intervals.
+
+`build_staged` assembles the same NLP as the legacy builder
+(`singletrack.ocp.ocp.OCP._build`: the stage-wise layout, the same rows in
+the same order, the same scaling), but from one CasADi Function per
+interval instead of one MX call per row:
+
+``stage(w_k, s_{k+1}, dt_k, p) -> (g_k, quad_k)``
+    ``w_k = [S_k, U_k, Z_k]`` the scaled variables of stage k (states, free
+    final time copy, ``x_0`` copy | controls, helper states), ``s_{k+1}``
+    the scaled state block of stage k+1, ``dt_k`` the interval's fraction
+    of the horizon (``h_k = T dt_k``), ``p`` the model parameters.  ``g_k``
+    holds the gap-closing rows, the scheme's residuals and the path rows
+    of the interval (its nodes, collocation points and end, see `OCP`),
+    ``quad_k`` the interval's Lagrange quadrature.
+
+The stage function is built in SX (a small graph: one interval), except
+for CVODES multiple shooting, whose integrator call only exists in MX.
+It is mapped (`casadi.Function.map`) over the intervals ``0..N-2``; the last
+interval has its own function (its end node carries every path row, not
+only those depending on u).  The NLP is then an MX graph of two calls, the
+stage-0 link of the ``x_0`` copy and the boundary rows, so the solver's
+derivative functions (Jacobian, Lagrangian Hessian) are maps of the stage
+function's derivatives: building costs O(1) small SX graphs instead of one
+O(N) graph, and the whole NLP is never expanded.
+"""
+
+from __future__ import annotations
+
+import hashlib
+
+import casadi as ca
+import numpy as np
+
+from singletrack.ocp.transcription import build_interval
+
+__all__ = ["build_staged"]
+
+
+def _stage_function(ocp, scheme, dims, u_rows, last: bool) -> tuple[ca.Function, np.ndarray, np.ndarray]:
+    """The stage function of one interval and its row bounds (lo, hi), shapes (n_g,)."""
+    md = ocp.model
+    nx, nu = md.nx, md.nu
+    nxs, nT, nc, nz = dims["nxs"], dims["nT"], dims["nc"], dims["nz"]
+    Sym = ca.SX if scheme.step.is_a("SXFunction") else ca.MX
+    nw = nxs + nu + nz
+    w, sn, dt, p = Sym.sym("w", nw), Sym.sym("s_next", nxs), Sym.sym("dt"), Sym.sym("p", md.n_p)
+    sx, zscale = dims["sx"], dims["zscale"]
+    S = w[:nxs] * ca.DM(sx)
+    U = w[nxs:nxs + nu] * ca.DM(ocp.u_scale)
+    Z = w[nxs + nu:] * ca.DM(zscale) if nz else Sym(0, 1)
+    Sn = sn * ca.DM(sx)
+    X, Xn = S[:nx], Sn[:nx]
+    T = S[nx] if nT else ca.DM(ocp.t_final)
+    x_end, res, quad = scheme.step(X, U, Z, T * dt, p)
+    inv = ca.DM(1.0 / ocp.x_scale)
+    rows = [(Xn - x_end) * inv]
+    lo, hi = [np.zeros(nxs)], [np.zeros(nxs)]
+    if nT:
+        rows.append(Sn[nx] - S[nx])
+    if nc:
+        rows.append((Sn[nx + nT:] - S[nx + nT:]) * inv)
+    if scheme.n_residual:
+        rows.append(res)
+        lo.append(np.zeros(scheme.n_residual))
+        hi.append(np.zeros(scheme.n_residual))
+    pts = scheme.points(X, Z)
+    if last:
+        pts = ca.horzcat(pts, x_end)
+    for c, ru in zip(ocp._path, u_rows):
+        for j in range(pts.size2()):
+            rows.append(c.fun(pts[:, j], U, p) / ca.DM(c.scale))
+            lo.append(c.lower / c.scale)
+            hi.append(c.upper / c.scale)
+        if not last and ru.size:
+            rows.append(c.fun(x_end, U, p)[ru.tolist()] / ca.DM(c.scale[ru]))
+            lo.append((c.lower / c.scale)[ru])
+            hi.append((c.upper / c.scale)[ru])
+    g = ca.vertcat(*rows)
+    fun = ca.Function("ocp_stage_last" if last else "ocp_stage", [w, sn, dt, p], [g, quad],
+                      ["w", "s_next", "dt", "p"], ["g", "quad"])
+    return fun, np.concatenate(lo), np.concatenate(hi)
+
+
+def build_staged(ocp, fractions: np.ndarray | None = None) -> dict:
+    """Assemble ``ocp``'s NLP from mapped stage functions.
+
+    Parameters
+    ----------
+    ocp : singletrack.ocp.ocp.OCP
+    fractions : numpy.ndarray, shape (N,), optional
+        Interval lengths as fractions of the horizon (default uniform ``1/N``).
+
+    Returns
+    -------
+    dict
+        The pieces `OCP.solve` uses (the same keys as the legacy builder):
+        ``nlp`` (MX), variable and row bounds, scales, FATROP's stage sizes
+        ``nx``/``nu``/``ng``, the scheme and the block sizes.
+    """
+    md, N, nx, nu = ocp.model, ocp.N, ocp.model.nx, ocp.model.nu
+    scheme = build_interval(ocp.transcription, md.f, ocp._lagrange, ocp.x_scale)
+    nz = scheme.n_helper
+    nT = 1 if ocp.free_time else 0
+    couple = bool(ocp._boundary or ocp._mayer) and ocp._couples()
+    nc = nx if couple else 0
+    nxs = nx + nT + nc
+    nw = nxs + nu + nz
+    sx = np.concatenate([ocp.x_scale, np.ones(nT), ocp.x_scale[:nc]])
+    zscale = np.tile(ocp.x_scale, nz // nx) if nz else np.zeros(0)
+    dims = dict(nxs=nxs, nT=nT, nc=nc, nz=nz, sx=sx, zscale=zscale)
+    u_rows = [ocp._control_rows(c) for c in ocp._path]
+    dt = np.full(N, 1.0 / N) if fractions is None else np.asarray(fractions, float)
+
+    # variables, bounds and scales in the stage-wise order x0, u0, z0, x1, ...
+    T_lo, T_hi = (ocp.T_bounds if ocp.free_time else (ocp.t_final, ocp.t_final))
+
+    def sblock(xl, xh):
+        return (np.concatenate([xl, [T_lo] * nT, [-np.inf] * nc]), np.concatenate([xh, [T_hi] * nT, [np.inf] * nc]))
+
+    mid_lo = np.concatenate([sblock(ocp.x_lo, ocp.x_hi)[0], ocp.u_lo, np.tile(ocp.x_lo, nz // nx)])
+    mid_hi = np.concatenate([sblock(ocp.x_lo, ocp.x_hi)[1], ocp.u_hi, np.tile(ocp.x_hi, nz // nx)])
+    wsc = np.concatenate([sx, ocp.u_scale, zscale])
+    lbw, ubw = np.tile(mid_lo, N), np.tile(mid_hi, N)
+    lbw[:nxs], ubw[:nxs] = sblock(ocp.x0_lo, ocp.x0_hi)
+    lo_N, hi_N = sblock(ocp.xf_lo, ocp.xf_hi)
+    lbw, ubw = np.concatenate([lbw, lo_N]), np.concatenate([ubw, hi_N])
+    wscale = np.concatenate([np.tile(wsc, N), sx])
+    lbw, ubw = lbw / wscale, ubw / wscale
+
+    w = ca.MX.sym("w", N * nw + nxs)
+    W = ca.reshape(w[:N * nw], nw, N)
+    S_N = w[N * nw:]
+    S_next = ca.horzcat(W[:nxs, 1:], S_N) if N > 1 else S_N
+    P = ca.DM(ocp.p)
+    gen, glo, ghi = _stage_function(ocp, scheme, dims, u_rows, last=False)
+    fin, flo, fhi = _stage_function(ocp, scheme, dims, u_rows, last=True)
+    cols, cost = [], 0
+    if N > 1:
+        G, Q = gen.map(N - 1, "serial")(W[:, :N - 1], S_next[:, :N - 1], ca.DM(dt[:N - 1]).T, P)
+        cols.append(ca.vec(G))
+        cost = ca.sum2(Q)
+    g_last, q_last = fin(W[:, N - 1], S_N, dt[N - 1], P)
+    cols.append(g_last)
+    cost = cost + q_last
+    g = ca.vertcat(*cols)
+    lbg = [np.tile(glo, N - 1), flo]
+    ubg = [np.tile(ghi, N - 1), fhi]
+    if nc:  # stage 0 links the x_0 copy: its rows follow the gap and the residuals, as in the legacy order
+        cut = nxs + scheme.n_residual
+        link = W[nx + nT:nxs, 0] - W[:nx, 0]
+        g = ca.vertcat(g[:cut], link, g[cut:])
+        lbg.insert(0, np.zeros(0))
+        lb, ub = np.concatenate(lbg), np.concatenate(ubg)
+        lbg = [lb[:cut], np.zeros(nx), lb[cut:]]
+        ubg = [ub[:cut], np.zeros(nx), ub[cut:]]
+    S_N_phys = S_N * ca.DM(sx)
+    X_N = S_N_phys[:nx]
+    T_N = S_N_phys[nx] if nT else ca.DM(ocp.t_final)
+    x0_ref = S_N_phys[nx + nT:] if nc else w[:nx] * ca.DM(ocp.x_scale)
+    bnd = []
+    for c in ocp._boundary:
+        bnd.append(c.fun(x0_ref, X_N, T_N) / ca.DM(c.scale))
+        lbg.append(c.lower / c.scale)
+        ubg.append(c.upper / c.scale)
+    if bnd:
+        g = ca.vertcat(g, *bnd)
+    if ocp._mayer is not None:
+        cost = cost + ocp._mayer(x0_ref, X_N, T_N)
+    n_bnd = int(sum(b.numel() for b in bnd))
+    ng_gen, ng_fin = glo.size - nxs, flo.size - nxs
+    ng_list = [ng_gen] * (N - 1) + [ng_fin] + [n_bnd]
+    if nc:
+        ng_list[0] += nx
+    nx_list = [nxs] * (N + 1)
+    nu_list = [nu + nz] * N + [0]
+    pieces = dict(
+        nlp={"x": w, "f": cost, "g": g},
+        lbw=lbw, ubw=ubw, wscale=wscale, lbg=np.concatenate(lbg), ubg=np.concatenate(ubg),
+        nx=nx_list, nu=nu_list, ng=ng_list, scheme=scheme, nxs=nxs, nT=nT, nc=nc, nz=nz,
+    )
+    pieces["layout"] = hashlib.sha1(repr((N, ocp.transcription, nx_list, nu_list, ng_list,
+                                          md.name)).encode()).hexdigest()[:16]
+    return pieces

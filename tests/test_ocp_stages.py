@@ -1,0 +1,70 @@
+"""The mapped stage-function NLP (`singletrack.ocp.stages`) is the legacy builder's NLP.
+
+Outside truth: the legacy builder (`OCP._build`, one MX call per row) is an
+independent assembly of the same NLP; both are evaluated at a random point
+(cost, rows, their Jacobian) and must agree to rounding, with the same
+bounds and FATROP stage sizes.  Then both solve the same problems to the
+same optimum.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from singletrack.ocp.maneuvers import ManeuverOptions, build_maneuver
+from singletrack.ocp.ocp import OCP
+from singletrack.ocp.stages import build_staged
+from singletrack.ocp.transcription import TranscriptionOptions
+from test_ocp import min_time_di, periodic_min_time_di
+
+
+def _compare(ocp, seed=0):
+    old, new = ocp._build(), build_staged(ocp)
+    for key in ("lbw", "ubw", "wscale", "lbg", "ubg"):
+        np.testing.assert_array_equal(old[key], new[key], err_msg=key)
+    for key in ("nx", "nu", "ng", "layout"):
+        assert old[key] == new[key], key
+    rng = np.random.default_rng(seed)
+    n = old["nlp"]["x"].numel()
+    w = rng.uniform(0.5, 1.5, n)
+    vals = []
+    for pc in (old, new):
+        x = pc["nlp"]["x"]
+        f = ca.Function("fg", [x], [pc["nlp"]["f"], pc["nlp"]["g"], ca.jacobian(pc["nlp"]["g"], x)])
+        vals.append([np.array(ca.densify(v)) for v in f(w)])
+    for a, b, what in zip(vals[0], vals[1], ("f", "g", "jac_g")):
+        # the same expressions in a different association order: agreement to rounding (1e-12 relative)
+        np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12 * max(1.0, np.max(np.abs(a))), err_msg=what)
+
+
+@pytest.mark.parametrize("transcription", [TranscriptionOptions(), TranscriptionOptions(method="hermite-simpson"),
+                                           TranscriptionOptions(method="multiple-shooting", substeps=2)])
+def test_stage_nlp_equals_legacy_nlp_double_integrator(transcription):
+    ocp = min_time_di(1.3, 7, transcription)
+    ocp.add_path_constraint(lambda x, u, p: ca.vertcat(x[1] + u[0], x[0] * x[1]), [-2.0, -3.0], [2.0, 3.0])
+    _compare(ocp)
+
+
+def test_stage_nlp_equals_legacy_nlp_with_periodic_coupling_and_one_interval():
+    for N in (1, 2, 5):
+        ocp = periodic_min_time_di(N, TranscriptionOptions())
+        ocp.add_path_constraint(lambda x, u, p: x[1] + u[0], -2.0, 2.0)
+        _compare(ocp, seed=N)
+
+
+@pytest.mark.parametrize("formulation", ["time", "spatial"])
+def test_stage_nlp_equals_legacy_nlp_agile_eight(formulation):
+    ocp, _, _ = build_maneuver("agile-eight-laptime", ManeuverOptions(N=6, formulation=formulation))
+    _compare(ocp)
+
+
+def test_both_builders_reach_the_same_optimum():
+    ocp = min_time_di(1.3, 20, TranscriptionOptions())
+    a = ocp.solve("ipopt", {"tol": 1e-12}, builder="expanded")
+    b = ocp.solve("ipopt", {"tol": 1e-12})
+    assert a.success and b.success
+    # the same NLP solved to tol 1e-12 from the same start: the optima agree to 1e-9
+    assert b.t_final == pytest.approx(a.t_final, rel=1e-9)
+    np.testing.assert_allclose(b.x, a.x, atol=1e-8)
