@@ -40,8 +40,8 @@ from singletrack._validate import instance_of, one_of
 from singletrack.errors import ConfigError
 from singletrack.models.core import Model
 from singletrack.ocp.result import OCPResult, status_from_stats
-from singletrack.ocp.stages import build_staged
 from singletrack.ocp.solvers import FATROP_RETURN_FLAGS, SOLVERS, SolverName, fatrop_option_error
+from singletrack.ocp.stages import build_staged
 from singletrack.ocp.transcription import TranscriptionOptions, build_interval
 from singletrack.status import SolveStatus
 
@@ -436,7 +436,7 @@ class OCP:
     # ------------------------------------------------------------------ solve
     def solve(self, solver: SolverName = "ipopt", options: Mapping | None = None, initial_guess=None, *,
               warm_start: bool = True, verbose: bool = False, feasibility_tol: float = 1e-6,
-              builder: str = "stages") -> OCPResult:
+              builder: str = "stages", compile: bool = False) -> OCPResult:
         """Transcribe and solve.
 
         Parameters
@@ -462,6 +462,9 @@ class OCP:
             the intervals (`singletrack.ocp.stages`), never expanded.
             "expanded": the legacy builder, one MX call per row and the whole
             NLP expanded to SX (kept for bench/ocp_scale.py's ratios).
+        compile : bool
+            "stages" only: compile the per-stage derivative functions to C
+            (cached under `singletrack.codegen.cache_dir`).
 
         Returns
         -------
@@ -477,7 +480,7 @@ class OCP:
             raise ConfigError(f"solve: solver = {solver!r}; accepted: {', '.join(map(repr, SOLVERS))}")
         one_of("solve: builder", builder, ("stages", "expanded"))
         options = dict(options or {})
-        pc = build_staged(self) if builder == "stages" else self._build()
+        pc = build_staged(self, compile=compile) if builder == "stages" else self._build()
         nlp, wscale = pc["nlp"], pc["wscale"]
         lbg, ubg = pc["lbg"], pc["ubg"]
         w0 = self._guess_vector(pc, initial_guess) / wscale
@@ -501,6 +504,8 @@ class OCP:
                              warm_start_mult_bound_push=1e-9, mu_init=1e-6)
             ipopt.update(options)
             opts = {"ipopt": ipopt, "print_time": False, "expand": expand}
+            if pc.get("derivatives"):
+                opts.update(pc["derivatives"])
         elif solver == "fatrop":
             why = fatrop_option_error(options)
             if why is not None:

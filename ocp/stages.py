@@ -32,6 +32,7 @@ import hashlib
 import casadi as ca
 import numpy as np
 
+from singletrack.ocp.stage_derivatives import Piece, assemble_derivatives
 from singletrack.ocp.transcription import build_interval
 
 __all__ = ["build_staged"]
@@ -82,7 +83,7 @@ def _stage_function(ocp, scheme, dims, u_rows, last: bool) -> tuple[ca.Function,
     return fun, np.concatenate(lo), np.concatenate(hi)
 
 
-def build_staged(ocp, fractions: np.ndarray | None = None) -> dict:
+def build_staged(ocp, fractions: np.ndarray | None = None, compile: bool = False) -> dict:
     """Assemble ``ocp``'s NLP from mapped stage functions.
 
     Parameters
@@ -90,6 +91,8 @@ def build_staged(ocp, fractions: np.ndarray | None = None) -> dict:
     ocp : singletrack.ocp.ocp.OCP
     fractions : numpy.ndarray, shape (N,), optional
         Interval lengths as fractions of the horizon (default uniform ``1/N``).
+    compile : bool
+        Compile the per-stage derivative functions to C (`singletrack.ocp.stage_derivatives`).
 
     Returns
     -------
@@ -168,6 +171,10 @@ def build_staged(ocp, fractions: np.ndarray | None = None) -> dict:
     if ocp._mayer is not None:
         cost = cost + ocp._mayer(x0_ref, X_N, T_N)
     n_bnd = int(sum(b.numel() for b in bnd))
+    derivatives = None
+    if gen.is_a("SXFunction"):
+        derivatives = _derivatives(ocp, w, g.numel(), gen, fin, glo.size, flo.size, dt, dims, n_bnd, nw,
+                                   scheme.n_residual, compile)
     ng_gen, ng_fin = glo.size - nxs, flo.size - nxs
     ng_list = [ng_gen] * (N - 1) + [ng_fin] + [n_bnd]
     if nc:
@@ -178,7 +185,49 @@ def build_staged(ocp, fractions: np.ndarray | None = None) -> dict:
         nlp={"x": w, "f": cost, "g": g},
         lbw=lbw, ubw=ubw, wscale=wscale, lbg=np.concatenate(lbg), ubg=np.concatenate(ubg),
         nx=nx_list, nu=nu_list, ng=ng_list, scheme=scheme, nxs=nxs, nT=nT, nc=nc, nz=nz,
+        derivatives=derivatives,
     )
     pieces["layout"] = hashlib.sha1(repr((N, ocp.transcription, nx_list, nu_list, ng_list,
                                           md.name)).encode()).hexdigest()[:16]
     return pieces
+
+
+def _derivatives(ocp, w, n_g, gen, fin, n_gen, n_fin, dt, dims, n_bnd, nw, n_res, compile) -> dict:
+    """Ipopt's derivative functions from per-stage SX derivatives (`stage_derivatives`)."""
+    md, N, nx = ocp.model, ocp.N, ocp.model.nx
+    nxs, nT, nc = dims["nxs"], dims["nT"], dims["nc"]
+    P = ca.DM(ocp.p)
+    v, dts, ps = ca.SX.sym("v", nw + nxs), ca.SX.sym("dt"), ca.SX.sym("p", md.n_p)
+    rows, off, link = [], 0, np.zeros(0, int)
+    for k in range(N):
+        idx = np.arange(n_gen if k < N - 1 else n_fin)
+        if k == 0 and nc:  # the x_0-copy link rows sit after stage 0's gap and residual rows
+            cut = nxs + n_res
+            rows.append(off + np.where(idx < cut, idx, idx + nx))
+            link = off + cut + np.arange(nx)
+            off += idx.size + nx
+        else:
+            rows.append(off + idx)
+            off += idx.size
+    cols = np.arange(nw + nxs)
+    pieces = []
+    for fun, ks, count in ((gen, range(N - 1), N - 1), (fin, [N - 1], 1)):
+        if count == 0:
+            continue
+        fv = ca.Function(fun.name() + "_v", [v, dts, ps], list(fun(v[:nw], v[nw:], dts, ps)))
+        pieces.append(Piece(fv, np.array([k * nw + cols for k in ks]), np.array([rows[k] for k in ks]),
+                            data=[ca.DM(dt[list(ks)]).T], const=[P]))
+    if nc or n_bnd or ocp._mayer is not None:
+        e = ca.SX.sym("e", 2 * nxs)
+        sx = ca.DM(dims["sx"])
+        s0, sN = e[:nxs] * sx, e[nxs:] * sx
+        X_N, T_N = sN[:nx], (sN[nx] if nT else ca.DM(ocp.t_final))
+        x0_ref = sN[nx + nT:] if nc else s0[:nx]
+        ge = [e[nx + nT:nxs] - e[:nx]] if nc else []
+        ge += [c.fun(x0_ref, X_N, T_N) / ca.DM(c.scale) for c in ocp._boundary]
+        qe = ocp._mayer(x0_ref, X_N, T_N) if ocp._mayer is not None else ca.SX(0)
+        fe = ca.Function("ocp_ends", [e, ps], [ca.vertcat(*ge) if ge else ca.SX(0, 1), qe])
+        ecols = np.concatenate([np.arange(nxs), N * nw + np.arange(nxs)])
+        erows = np.concatenate([link, off + np.arange(n_bnd)]).astype(int)
+        pieces.append(Piece(fe, ecols[None, :], erows[None, :], const=[P]))
+    return assemble_derivatives(w, n_g, pieces, compile)

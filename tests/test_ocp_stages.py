@@ -12,12 +12,11 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
+from test_ocp import min_time_di, periodic_min_time_di
 
 from singletrack.ocp.maneuvers import ManeuverOptions, build_maneuver
-from singletrack.ocp.ocp import OCP
 from singletrack.ocp.stages import build_staged
 from singletrack.ocp.transcription import TranscriptionOptions
-from test_ocp import min_time_di, periodic_min_time_di
 
 
 def _compare(ocp, seed=0):
@@ -68,3 +67,33 @@ def test_both_builders_reach_the_same_optimum():
     # the same NLP solved to tol 1e-12 from the same start: the optima agree to 1e-9
     assert b.t_final == pytest.approx(a.t_final, rel=1e-9)
     np.testing.assert_allclose(b.x, a.x, atol=1e-8)
+
+
+def _check_derivatives(ocp, seed=0):
+    pc = build_staged(ocp)
+    d = pc["derivatives"]
+    x, f, g = pc["nlp"]["x"], pc["nlp"]["f"], pc["nlp"]["g"]
+    lam_f, lam_g = ca.MX.sym("lf"), ca.MX.sym("lg", g.numel())
+    ref = ca.Function("ref", [x, lam_f, lam_g], [f, ca.gradient(f, x), g, ca.jacobian(g, x),
+                                                 ca.triu(ca.hessian(lam_f * f + ca.dot(lam_g, g), x)[0])])
+    rng = np.random.default_rng(seed)
+    w, lf, lg = rng.uniform(0.5, 1.5, x.numel()), 0.7, rng.normal(size=g.numel())
+    fr, gfr, gr, jr, hr = (np.array(ca.densify(v)) for v in ref(w, lf, lg))
+    f1, gf1 = (np.array(ca.densify(v)) for v in d["grad_f"](w, []))
+    g1, j1 = (np.array(ca.densify(v)) for v in d["jac_g"](w, []))
+    h1 = np.array(ca.densify(d["hess_lag"](w, [], lf, lg)))
+    # two differentiations of the same expressions (per-stage SX against CasADi's AD of the MX NLP): rounding
+    for a, b, what in ((fr, f1, "f"), (gfr, gf1, "grad_f"), (gr, g1, "g"), (jr, j1, "jac_g"), (hr, h1, "hess")):
+        np.testing.assert_allclose(b, a, rtol=1e-10, atol=1e-10 * max(1.0, np.max(np.abs(a))), err_msg=what)
+
+
+@pytest.mark.parametrize("N", [1, 2, 5])
+def test_stage_derivatives_equal_casadi_ad_periodic(N):
+    ocp = periodic_min_time_di(N, TranscriptionOptions())
+    ocp.add_path_constraint(lambda x, u, p: x[1] * u[0] + x[0] ** 2, -2.0, 2.0)
+    _check_derivatives(ocp, seed=N)
+
+
+def test_stage_derivatives_equal_casadi_ad_agile_eight():
+    ocp, _, _ = build_maneuver("agile-eight-laptime", ManeuverOptions(N=5))
+    _check_derivatives(ocp)

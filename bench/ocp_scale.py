@@ -1,0 +1,121 @@
+"""OCP at scale: build time, peak RSS and time per iteration of the legacy (expanded) NLP against the stage NLP.
+
+Problem: ``agile-eight-laptime`` in the spatial formulation
+(`singletrack.ocp.maneuvers.build_maneuver`, default `ManeuverOptions`:
+Radau-3, slip regularization), started from its default guess.  Cases:
+
+* ``expanded``: ``OCP.solve(builder="expanded")``, the legacy builder (one MX
+  call per row, the whole NLP expanded to SX, CasADi's SX Hessian);
+* ``stages``: ``OCP.solve()`` (one SX stage function mapped over the
+  intervals, per-stage symbolic Jacobian and Hessian, `singletrack.ocp.stages`);
+* ``stages-c``: the same with the stage derivatives compiled to C
+  (``compile=True``; the compile time counts in the build unless the cache
+  under ``$SINGLETRACK_CACHE_DIR`` is warm: the JSON says which).
+
+Every case runs in a fresh interpreter, itself started by a small watcher
+process that reads ``resource.getrusage(RUSAGE_CHILDREN).ru_maxrss`` after
+the case ends (so the peak RSS is that case's alone), with a wall cap
+(``--cap`` s, default 900).  Reported per case: build time (wall, s:
+everything before the solver call: model, transcription, nlpsol
+construction), solve wall and CPU time, iterations, CPU time per
+iteration, the lap time (the cost, s), the status and peak RSS (MB).
+
+The machine has 2 cores shared with other sessions: wall times are noisy;
+the CPU time per iteration (``t_proc_solve / iterations``) is the figure
+to compare, and the ratios are taken between cases of one run.
+
+Usage::
+
+    python bench/ocp_scale.py [--cap S] [--max-iter K] CASE:N[:SOLVER] ...
+    python bench/ocp_scale.py expanded:50 stages:50 stages:50:fatrop stages-c:100
+
+writes bench/results/ocp_scale.json after every case.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+OUT = Path(__file__).resolve().parent / "results" / "ocp_scale.json"
+WATCH = ("import resource, subprocess, sys, json\n"
+         "try:\n"
+         "    r = subprocess.run(sys.argv[2:], timeout=float(sys.argv[1]), capture_output=True, text=True)\n"
+         "    out, rc = r.stdout, r.returncode\n"
+         "except subprocess.TimeoutExpired as e:\n"
+         "    out, rc = (e.stdout or b'').decode() if isinstance(e.stdout, bytes) else (e.stdout or ''), 'timeout'\n"
+         "print(json.dumps({'stdout': out, 'rc': rc,\n"
+         "                  'maxrss_mb': resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024}))\n")
+
+
+def case(kind: str, N: int, solver: str, max_iter: int) -> dict:
+    """One build + solve in this process; returns the measurements."""
+    import os
+
+    from singletrack.codegen import cache_dir
+    from singletrack.ocp.maneuvers import ManeuverOptions, build_maneuver
+
+    t0 = time.perf_counter()
+    c0 = time.process_time()
+    ocp, _, guess = build_maneuver("agile-eight-laptime", ManeuverOptions(N=N))
+    cache_before = set(os.listdir(cache_dir())) if cache_dir().exists() else set()
+    builder = "expanded" if kind == "expanded" else "stages"
+    opts = {"max_iter": max_iter}
+    res = ocp.solve(solver, opts, guess, builder=builder, compile=kind == "stages-c")
+    total = time.perf_counter() - t0
+    cpu_total = time.process_time() - c0
+    cache_after = set(os.listdir(cache_dir())) if cache_dir().exists() else set()
+    it = max(int(res.iterations), 1)
+    t_proc = float(res.stats.get("t_proc_solve", float("nan")))
+    return dict(case=kind, N=N, solver=solver, status=res.status.name, iterations=int(res.iterations),
+                lap_time_s=float(res.cost), build_s=total - res.solve_time_s,
+                build_cpu_s=cpu_total - t_proc, solve_wall_s=res.solve_time_s, solve_cpu_s=t_proc,
+                cpu_per_iter_s=t_proc / it, wall_per_iter_s=res.solve_time_s / it,
+                hess_cpu_s=res.stats.get("t_proc_nlp_hess_l"), jac_cpu_s=res.stats.get("t_proc_nlp_jac_g"),
+                compiled_new=len(cache_after - cache_before) if kind == "stages-c" else 0,
+                constraint_violation=res.constraint_violation)
+
+
+def main(argv: list[str]) -> None:
+    cap, max_iter, specs = 900.0, 3000, []
+    i = 0
+    while i < len(argv):
+        if argv[i] == "--cap":
+            cap, i = float(argv[i + 1]), i + 2
+        elif argv[i] == "--max-iter":
+            max_iter, i = int(argv[i + 1]), i + 2
+        else:
+            specs.append(argv[i])
+            i += 1
+    rows = json.loads(OUT.read_text()) if OUT.exists() else []
+    for spec in specs or ["expanded:50", "stages:50", "stages:100", "stages:200"]:
+        parts = spec.split(":")
+        kind, N, solver = parts[0], int(parts[1]), parts[2] if len(parts) > 2 else "ipopt"
+        child = [sys.executable, __file__, "--child", kind, str(N), solver, str(max_iter)]
+        t0 = time.perf_counter()
+        w = subprocess.run([sys.executable, "-c", WATCH, str(cap), *child], capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        try:
+            info = json.loads(w.stdout.strip().splitlines()[-1])
+        except (IndexError, json.JSONDecodeError):
+            info = {"stdout": "", "rc": w.returncode, "maxrss_mb": float("nan")}
+        row = {"case": kind, "N": N, "solver": solver, "rc": info["rc"], "wall_s": wall,
+               "maxrss_mb": info["maxrss_mb"], "cap_s": cap, "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+        lines = [ln for ln in info["stdout"].splitlines() if ln.startswith("{")]
+        if lines:
+            row.update(json.loads(lines[-1]))
+        rows.append(row)
+        OUT.parent.mkdir(exist_ok=True)
+        OUT.write_text(json.dumps(rows, indent=1))
+        print(json.dumps(row), flush=True)
+
+
+if __name__ == "__main__":
+    if len(sys.argv) > 1 and sys.argv[1] == "--child":
+        kind, N, solver, max_iter = sys.argv[2], int(sys.argv[3]), sys.argv[4], int(sys.argv[5])
+        print(json.dumps(case(kind, N, solver, max_iter)), flush=True)
+    else:
+        main(sys.argv[1:])
