@@ -23,6 +23,12 @@ constraints of stage k are the gap-closing ``x_{k+1} - x_end(x_k, u_k, z_k) = 0`
 first, then the collocation residuals, the path constraints and (stage 0 /
 stage N) the boundary conditions.  Variables are scaled, ``x = x_scale *
 x_tilde``; defects are divided by ``x_scale``.
+
+Two builders of that one NLP: `singletrack.ocp.stages.build_staged` (the
+default: one SX stage function mapped over the intervals, per-stage exact
+derivatives for Ipopt) and the legacy `OCP._build` (one MX call per row,
+the whole NLP expanded to SX), kept as ``solve(builder="expanded")`` for
+bench/ocp_scale.py's ratios.
 """
 
 from __future__ import annotations
