@@ -55,7 +55,7 @@ def test_stage_nlp_equals_legacy_nlp_with_periodic_coupling_and_one_interval():
 
 @pytest.mark.parametrize("formulation", ["time", "spatial"])
 def test_stage_nlp_equals_legacy_nlp_agile_eight(formulation):
-    ocp, _, _ = build_maneuver("agile-eight-laptime", ManeuverOptions(N=3, formulation=formulation))
+    ocp, _, _ = build_maneuver("agile-eight-laptime", ManeuverOptions(N=4, formulation=formulation))
     _compare(ocp)
 
 
@@ -95,5 +95,5 @@ def test_stage_derivatives_equal_casadi_ad_periodic(N):
 
 
 def test_stage_derivatives_equal_casadi_ad_agile_eight():
-    ocp, _, _ = build_maneuver("agile-eight-laptime", ManeuverOptions(N=3))
+    ocp, _, _ = build_maneuver("agile-eight-laptime", ManeuverOptions(N=4))
     _check_derivatives(ocp)
