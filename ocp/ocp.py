@@ -23,6 +23,12 @@ constraints of stage k are the gap-closing ``x_{k+1} - x_end(x_k, u_k, z_k) = 0`
 first, then the collocation residuals, the path constraints and (stage 0 /
 stage N) the boundary conditions.  Variables are scaled, ``x = x_scale *
 x_tilde``; defects are divided by ``x_scale``.
+
+Two builders of that one NLP: `singletrack.ocp.stages.build_staged` (the
+default: one SX stage function mapped over the intervals, per-stage exact
+derivatives for Ipopt) and the legacy `OCP._build` (one MX call per row,
+the whole NLP expanded to SX), kept as ``solve(builder="expanded")`` for
+bench/ocp_scale.py's ratios.
 """
 
 from __future__ import annotations
@@ -36,11 +42,12 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from singletrack._validate import instance_of
+from singletrack._validate import instance_of, one_of
 from singletrack.errors import ConfigError
 from singletrack.models.core import Model
 from singletrack.ocp.result import OCPResult, status_from_stats
 from singletrack.ocp.solvers import FATROP_RETURN_FLAGS, SOLVERS, SolverName, fatrop_option_error
+from singletrack.ocp.stages import build_staged
 from singletrack.ocp.transcription import TranscriptionOptions, build_interval
 from singletrack.status import SolveStatus
 
@@ -434,7 +441,8 @@ class OCP:
 
     # ------------------------------------------------------------------ solve
     def solve(self, solver: SolverName = "ipopt", options: Mapping | None = None, initial_guess=None, *,
-              warm_start: bool = True, verbose: bool = False, feasibility_tol: float = 1e-6) -> OCPResult:
+              warm_start: bool = True, verbose: bool = False, feasibility_tol: float = 1e-6,
+              builder: str = "stages", compile: bool = False) -> OCPResult:
         """Transcribe and solve.
 
         Parameters
@@ -455,6 +463,14 @@ class OCP:
             Let the solver print.
         feasibility_tol : float
             Constraint violation above which a failed solve is reported as infeasible.
+        builder : {"stages", "expanded"}
+            "stages" (default): the NLP from one SX stage function mapped over
+            the intervals (`singletrack.ocp.stages`), never expanded.
+            "expanded": the legacy builder, one MX call per row and the whole
+            NLP expanded to SX (kept for bench/ocp_scale.py's ratios).
+        compile : bool
+            "stages" only: compile the per-stage derivative functions to C
+            (cached under `singletrack.codegen.cache_dir`).
 
         Returns
         -------
@@ -468,8 +484,9 @@ class OCP:
         """
         if solver not in SOLVERS:
             raise ConfigError(f"solve: solver = {solver!r}; accepted: {', '.join(map(repr, SOLVERS))}")
+        one_of("solve: builder", builder, ("stages", "expanded"))
         options = dict(options or {})
-        pc = self._build()
+        pc = build_staged(self, compile=compile) if builder == "stages" else self._build()
         nlp, wscale = pc["nlp"], pc["wscale"]
         lbg, ubg = pc["lbg"], pc["ubg"]
         w0 = self._guess_vector(pc, initial_guess) / wscale
@@ -481,7 +498,9 @@ class OCP:
         w0 = np.clip(w0, pc["lbw"], pc["ubw"])
         equality = [bool(lo == hi) for lo, hi in zip(lbg, ubg)]
         # one SX graph evaluates faster than MX calls of SX functions; CVODES steps cannot be expanded
-        expand = not (self.transcription.method == "multiple-shooting" and self.transcription.integrator == "cvodes")
+        # legacy: one SX graph of the whole NLP; CVODES steps cannot be expanded.  Stages: already SX per stage.
+        expand = builder == "expanded" and not (self.transcription.method == "multiple-shooting"
+                                                and self.transcription.integrator == "cvodes")
         if not ca.has_nlpsol(solver):
             return self._failed(pc, w0, solver, f"CasADi build has no nlpsol plugin {solver!r}")
         if solver == "ipopt":
@@ -491,6 +510,8 @@ class OCP:
                              warm_start_mult_bound_push=1e-9, mu_init=1e-6)
             ipopt.update(options)
             opts = {"ipopt": ipopt, "print_time": False, "expand": expand}
+            if pc.get("derivatives"):
+                opts.update(pc["derivatives"])
         elif solver == "fatrop":
             why = fatrop_option_error(options)
             if why is not None:
