@@ -93,11 +93,66 @@ from singletrack.ocp.maneuvers.models import (
 )
 from singletrack.ocp.maneuvers.options import ManeuverOptions
 from singletrack.ocp.ocp import OCP, InitialGuess
+from singletrack.ocp.paths import LissajousTrajectory, WaypointCurve
 from singletrack.ocp.result import OCPResult
 from singletrack.ocp.spatial import CurveFrame, spatial_model, to_cartesian
 from singletrack.ocp.transcription import TranscriptionOptions
 
-__all__ = ["build_maneuver", "SPATIAL_HEADING_ERROR_MAX", "time_domain_lap", "verification_errors"]
+__all__ = ["build_maneuver", "SPATIAL_HEADING_ERROR_MAX", "time_domain_lap", "verification_errors", "PATH_FILE_LAP",
+           "lap_reference"]
+
+#: The maneuver name of the lap on ``ManeuverOptions.path_file`` (`lap_reference`).
+PATH_FILE_LAP = "path-file-laptime"
+
+
+def lap_reference(name: str, options: ManeuverOptions) -> LissajousTrajectory | WaypointCurve:
+    """The reference curve of lap ``name``: a Lissajous "8" of the catalogue or the closed path file.
+
+    Both give what the lap OCPs use: ``period`` (parameter range of one lap) and ``path()``
+    (the `ParametricPath` in arc length, with ``tau_of_s``); the symbolic curve is
+    `_curve_frame` and `_foot_offsets`.  ``name == PATH_FILE_LAP`` takes the curve of
+    ``options.path_file`` (`singletrack.ocp.paths.WaypointCurve`, a C^4 periodic quintic spline
+    in its chord-length parameter); the lap OCPs are periodic flying laps, so an open path file
+    is refused.
+
+    Raises
+    ------
+    ConfigError
+        A path file with a catalogue name (or the reverse), an open path file, or any fault of
+        the file (`singletrack.ocp.paths.read_waypoints`: the message names its row).
+    """
+    file = options.path_file
+    if file is None:
+        if name == PATH_FILE_LAP:
+            raise ConfigError(f"maneuver {PATH_FILE_LAP!r} without ManeuverOptions.path_file; accepted: path_file = "
+                              "a CSV of x, y waypoints")
+        return lissajous_reference(name)
+    if name != PATH_FILE_LAP:
+        raise ConfigError(f"path_file = {str(file)!r} with maneuver {name!r}: one curve only; accepted: maneuver "
+                          f"{PATH_FILE_LAP!r} with a path file, or no path file")
+    curve = WaypointCurve(file)
+    if not curve.closed:
+        raise ConfigError(f"path file {str(file)!r} is an open path (its last row does not repeat its first); the "
+                          "lap OCPs are periodic flying laps; accepted: a closed path file (last row = first row)")
+    return curve
+
+
+def _curve_frame(ref: LissajousTrajectory | WaypointCurve) -> CurveFrame:
+    """The symbolic Frenet frame of a `lap_reference` (`singletrack.ocp.spatial.CurveFrame`)."""
+    if isinstance(ref, LissajousTrajectory):
+        return CurveFrame.lissajous(ref)
+    tau = ca.SX.sym("tau")
+    return CurveFrame.from_expression(tau, *ref.symbolic(tau), ref.period)
+
+
+def _foot_offsets(ref: LissajousTrajectory | WaypointCurve, md: Model, x):
+    """`foot_offsets` of the rear contact from a `lap_reference`: ``(e_t, e_n)``, m."""
+    if isinstance(ref, LissajousTrajectory):
+        return foot_offsets(ref, md, x)
+    ix = md.x.index
+    Xd, Yd, tx, ty = ref.point_tangent_sym(x[ix("tau")])
+    dx, dy = x[ix("X")] - Xd, x[ix("Y")] - Yd
+    return ca.vertcat(dx * tx + dy * ty, -dx * ty + dy * tx)
 
 
 def _slip_bounds(options: ManeuverOptions, base: Model) -> dict:
@@ -121,6 +176,8 @@ def build_maneuver(name: str, options: ManeuverOptions | None = None, *, trackin
     Its solution is dynamically consistent and starts the minimum-time phase.
     """
     options = options or ManeuverOptions()
+    if options.path_file is not None and name != PATH_FILE_LAP:
+        lap_reference(name, options)  # refuses the combination, naming both
     if name == "lane-change":
         if tracking_time is not None:
             raise ConfigError("build_maneuver: lane-change has no tracking (homotopy) phase")
@@ -129,7 +186,7 @@ def build_maneuver(name: str, options: ManeuverOptions | None = None, *, trackin
         if tracking_time is not None:
             raise ConfigError("build_maneuver: the tracking (homotopy) phase needs formulation='time'")
         return _build_lap_spatial(name, options)
-    tr = lissajous_reference(name)
+    tr = lap_reference(name, options)
     base = lap_motorcycle(options)
     md = augmented_model(base)
     P = dict(zip(md.parameter_names, md.p_default))
@@ -149,7 +206,7 @@ def build_maneuver(name: str, options: ManeuverOptions | None = None, *, trackin
     w = options.corridor
 
     def geometric(x, u, p):
-        return foot_offsets(tr, md, x)
+        return _foot_offsets(tr, md, x)
 
     ocp.add_path_constraint(geometric, [0.0, -w], [0.0, w], name="corridor")
     h = md.output_function
@@ -194,9 +251,9 @@ def _build_lap_spatial(name: str, options: ManeuverOptions) -> tuple[OCP, Model,
     (`spatial.spatial_model`); the corridor is the bound ``|e_n| <= w``; the
     lap is periodic in every state but ``t`` and ``tau``; ``t(0) = tau(0) = 0``.
     """
-    tr = lissajous_reference(name)
+    tr = lap_reference(name, options)
     base = lap_motorcycle(options)
-    sm = spatial_model(base, CurveFrame.lissajous(tr), name=f"{base.name}_{name.replace('-', '_')}")
+    sm = spatial_model(base, _curve_frame(tr), name=f"{base.name}_{name.replace('-', '_')}")
     P = dict(zip(sm.parameter_names, sm.p_default))
     tau_end = float(tr.period)
     v_g = options.v_guess or guess_speed(tr, base)
@@ -265,16 +322,16 @@ def time_domain_lap(res: OCPResult, sm: Model, options: ManeuverOptions, name: s
         path_function=_lap_path_function(name, md, options),
         verified=res.verified, verify_reasons=res.verify_reasons, warnings=res.warnings,
         chattering=res.chattering,
-        x_scale=np.array([LAP_X_SCALE.get(n, float(lissajous_reference(name).period) if n == "tau" else 1.0)
+        x_scale=np.array([LAP_X_SCALE.get(n, float(lap_reference(name, options).period) if n == "tau" else 1.0)
                           for n in md.state_names]),
     )
 
 def _lap_path_function(name: str, md: Model, options: ManeuverOptions) -> ca.Function:
     """``(x, u, p) -> (values, lower, upper)``: ``e_n`` and the physical rows, on the augmented model."""
-    tr = lissajous_reference(name)
+    tr = lap_reference(name, options)
     base = lap_motorcycle(options)
     x, u, p = ca.SX.sym("x", md.nx), ca.SX.sym("u", md.nu), ca.SX.sym("p", md.n_p)
-    e_n = foot_offsets(tr, md, x)[1]
+    e_n = _foot_offsets(tr, md, x)[1]
     rows, lo, hi = tire_and_steer_rows(base, options)
     o = md.output_function(x=x, u=u, p=p)
     vals = [e_n, rows(o, x[:base.nx], u[:base.nu], p)]

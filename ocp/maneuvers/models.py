@@ -57,8 +57,10 @@ def lissajous_reference(name: str) -> paths.LissajousTrajectory:
         return paths.eight_2_66()
     raise ConfigError(f"maneuver {name!r}; accepted: {', '.join(MANEUVERS)}")
 
-def maneuver_curve(name: str) -> paths.ParametricPath:
-    """The closed reference curve of maneuver ``name`` (arc length in m)."""
+def maneuver_curve(name: str, options: ManeuverOptions | None = None) -> paths.ParametricPath:
+    """The closed reference curve of maneuver ``name`` (arc length in m; ``options.path_file``'s if set)."""
+    if options is not None and options.path_file is not None:
+        return paths.WaypointCurve(options.path_file).path()
     return lissajous_reference(name).path()
 
 def curve_point_sym(tr: paths.LissajousTrajectory, tau):
@@ -97,5 +99,6 @@ def maneuver_model(name: str, options: ManeuverOptions | None = None) -> Model:
     options = options or ManeuverOptions()
     if name == "lane-change":
         return lap_motorcycle(options)
-    lissajous_reference(name)
+    if options.path_file is None:  # a path-file lap's name and file are checked by `laps.lap_reference`
+        lissajous_reference(name)
     return augmented_model(lap_motorcycle(options))

@@ -99,6 +99,10 @@ class ManeuverOptions:
         guess) and start the minimum-time OCP from its solution.  Off by
         default: at N = 40 the tracking phase stopped with
         Error_In_Step_Computation while the direct minimum-time solve converged.
+    path_file : str or None
+        CSV of x, y waypoints (m) of a closed path (`singletrack.ocp.paths.WaypointCurve`: a
+        C^4 periodic quintic spline), the curve of the maneuver ``"path-file-laptime"``
+        (`singletrack.ocp.maneuvers.laps.PATH_FILE_LAP`); None for the catalogue's curves.
     """
 
     N: int = 40
@@ -126,6 +130,7 @@ class ManeuverOptions:
     slip_margin: float = 0.9
     load_loop_margin: float = 0.25
     slip_regularization: float = 0.0
+    path_file: str | None = None
 
     def __post_init__(self) -> None:
         integer("ManeuverOptions.N", self.N, minimum=4)

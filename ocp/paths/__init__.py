@@ -66,6 +66,8 @@ Modules
     `Trajectory`, `LissajousTrajectory`, `PathTrajectory`.
 `waypoints`
     `path_from_csv`: a C^4 quintic spline through a CSV of x, y waypoints (``--path-file``).
+`waypoint_curve`
+    `WaypointCurve`: that spline also as CasADi expressions (the lap OCPs' ``--path-file``).
 `catalog`
     The dissertation's courses (`circle_trajectory`, the "8"s of (2.66)-(2.67),
     `general_trajectory`, `eight_25m_trajectory`).
@@ -93,6 +95,7 @@ from singletrack.ocp.paths.speed import (
     SplineSpeed,
 )
 from singletrack.ocp.paths.trajectory import LissajousTrajectory, PathTrajectory, Trajectory
+from singletrack.ocp.paths.waypoint_curve import WaypointCurve
 from singletrack.ocp.paths.waypoints import path_from_csv, read_waypoints
 
 __all__ = [
@@ -126,4 +129,5 @@ __all__ = [
     "eight_25m_trajectory",
     "path_from_csv",
     "read_waypoints",
+    "WaypointCurve",
 ]

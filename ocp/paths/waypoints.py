@@ -37,7 +37,7 @@ import numpy as np
 from singletrack.errors import ConfigError
 from singletrack.ocp.paths.curves import ParametricPath
 
-__all__ = ["MIN_POINTS", "DUPLICATE_TOL", "CUSP_DEG", "read_waypoints", "path_from_csv"]
+__all__ = ["MIN_POINTS", "DUPLICATE_TOL", "CUSP_DEG", "read_waypoints", "fit_waypoints", "path_from_csv"]
 
 #: Fewest distinct waypoints: a quintic spline needs k + 1 = 6.
 MIN_POINTS = 6
@@ -125,6 +125,28 @@ def read_waypoints(file: str | os.PathLike) -> tuple[np.ndarray, bool, list[int]
     return xy, closed, rows
 
 
+def fit_waypoints(file: str | os.PathLike):
+    """The quintic B-spline through the waypoints of ``file`` in their chord-length parameter.
+
+    Returns
+    -------
+    spline : scipy.interpolate.BSpline
+        ``u -> (x, y)`` in m, ``k = 5``; periodic (C^4 across the start) when closed.
+    closed : bool
+        The file's last row repeats its first.
+    period : float
+        Chord length of the waypoint polygon (closed: including the closing segment), m: the
+        parameter range ``[0, period]``.
+    """
+    from scipy.interpolate import make_interp_spline
+
+    xy, closed, _ = read_waypoints(file)
+    pts = np.vstack([xy, xy[:1]]) if closed else xy
+    u = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+    spline = make_interp_spline(u, pts, k=5, bc_type="periodic" if closed else None)
+    return spline, closed, float(u[-1])
+
+
 def path_from_csv(file: str | os.PathLike, n_panels: int = 1024) -> ParametricPath:
     """The C^4 quintic-spline path through the waypoints of ``file`` (module docstring).
 
@@ -138,16 +160,11 @@ def path_from_csv(file: str | os.PathLike, n_panels: int = 1024) -> ParametricPa
     Returns
     -------
     ParametricPath
-        ``continuity = 4``; ``closed`` when the file's last row repeats its first.
+        ``continuity = 4``; ``closed`` when the file's last row repeats its first; its
+        parameter ``tau`` is the spline's chord-length parameter (`fit_waypoints`).
     """
-    from scipy.interpolate import make_interp_spline
-
-    xy, closed, _ = read_waypoints(file)
-    pts = np.vstack([xy, xy[:1]]) if closed else xy
-    u = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
-    spline = make_interp_spline(u, pts, k=5, bc_type="periodic" if closed else None)
+    spline, closed, period = fit_waypoints(file)
     derivs = [spline] + [spline.derivative(k) for k in range(1, 5)]
-    period = float(u[-1])
 
     def fn(tau, order):
         t = np.asarray(tau, dtype=float)
