@@ -362,7 +362,7 @@ def write_report(name: str, res: OCPResult, model: Model, out, options: Maneuver
     try:
         corridor = options.corridor if options is not None else ManeuverOptions.corridor
         _plot_path(res, model, name, corridor, out / "path.png",
-                   f"{name}: T = {res.t_final:.3f} s ({res.status.value})\n{btxt}")
+                   f"{name}: T = {res.t_final:.3f} s ({res.status.value})\n{btxt}", options)
         plot_timeseries(ds, ["v_rx", "phi_b", "sigma", "omega_sigma"], out / "states.png", title=name)
         tire_vars = [k for k in ("lambda_fs", "lambda_rs", "lambda_fgamma", "lambda_rgamma", "F_fy", "F_ry",
                                  "F_fz", "F_rz") if k in ds]
@@ -374,7 +374,7 @@ def write_report(name: str, res: OCPResult, model: Model, out, options: Maneuver
     return summary
 
 
-def _edges_xy(name: str, corridor: float) -> list[np.ndarray]:
+def _edges_xy(name: str, corridor: float, options: ManeuverOptions | None = None) -> list[np.ndarray]:
     """Boundaries of the admissible region of the rear contact: the corridor edges, or the cone edges, (M, 2) each."""
     if name == "lane-change":
         from singletrack.ocp.maneuvers import LaneChange
@@ -383,7 +383,7 @@ def _edges_xy(name: str, corridor: float) -> list[np.ndarray]:
         X = np.linspace(0.0, lc.length, 600)
         lo, hi = lc.edges(X)
         return [np.column_stack([X, lo]), np.column_stack([X, hi])]
-    curve = maneuver_curve(name)
+    curve = maneuver_curve(name, options)
     s = np.linspace(0.0, curve.length, 1200)
     pos = np.asarray(curve.position(s)).reshape(-1, 2)
     psi = np.asarray(curve.heading(s))
@@ -416,7 +416,8 @@ def resimulated_path(res: OCPResult, model: Model, per_interval: int = 10) -> tu
     return np.concatenate(ts), np.vstack(xs)
 
 
-def _plot_path(res: OCPResult, model: Model, name: str, corridor: float, path: Path, title: str) -> None:
+def _plot_path(res: OCPResult, model: Model, name: str, corridor: float, path: Path, title: str,
+               options: ManeuverOptions | None = None) -> None:
     """Plan view: admissible region, the re-simulated motion coloured by speed, the mesh nodes."""
     _, xs = resimulated_path(res, model)
     ix = model.x.index
@@ -424,11 +425,11 @@ def _plot_path(res: OCPResult, model: Model, name: str, corridor: float, path: P
     lane = name == "lane-change"
     fig = Figure(figsize=(9, 3.6) if lane else (6.4, 7.2), layout="tight")
     ax = fig.subplots()
-    for j, e in enumerate(_edges_xy(name, corridor)):
+    for j, e in enumerate(_edges_xy(name, corridor, options)):
         label = ("cones" if lane else f"corridor +-{corridor:g} m") if j == 0 else None
         ax.plot(e[:, 0], e[:, 1], color="0.45", lw=0.9, label=label)
     if not lane:
-        c = maneuver_curve(name)
+        c = maneuver_curve(name, options)
         ref = np.asarray(c.position(np.linspace(0.0, c.length, 800))).reshape(-1, 2)
         ax.plot(ref[:, 0], ref[:, 1], "k--", lw=0.7, label="reference curve")
     pts = np.column_stack([X, Y])

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from singletrack.cli import limits as lim
 from singletrack.cli.arguments import integer, positive
 
@@ -24,7 +26,12 @@ OPTION_FIELDS = ("N", "solver", "transcription", "degree", "corridor", "max_iter
 def add_arguments(parser):
     """The options of ``singletrack maneuver``; returns ``parser``."""
     d = DEFAULTS
-    parser.add_argument("name", choices=MANEUVERS)
+    parser.add_argument("name", choices=MANEUVERS, nargs="?", default=None,
+                        help="maneuver of the catalogue; omitted with --path-file")
+    parser.add_argument("--path-file", type=Path, default=None, metavar="CSV",
+                        help="minimum-time flying lap on a closed path of your own: a CSV of x, y waypoints in m whose "
+                             "last row repeats the first, fitted by a C4 periodic quintic spline; not with a maneuver "
+                             "name, --guess nmpc or --baseline (the lap OCP is periodic: open paths are refused)")
     parser.add_argument("--out", default=None, help="directory for solution.nc, figures, result.json")
     parser.add_argument("--solver", default=d["solver"], choices=("ipopt", "fatrop", "sqpmethod"))
     parser.add_argument("--transcription", default=d["transcription"],
@@ -69,6 +76,7 @@ def run(args) -> int:
     """
     from singletrack.errors import ConfigError
 
+    name = _lap_name(args, ConfigError)
     for option, value in (("--guess-noise", args.guess_noise), ("--nmpc-slip-max", args.nmpc_slip_max)):
         if value is not None and args.guess != "nmpc":
             raise ConfigError(f"{option} = {value!r} with --guess = {args.guess!r}: it sets the NMPC lap of --guess "
@@ -82,15 +90,41 @@ def run(args) -> int:
     from singletrack.cli.progress import iteration_line
     from singletrack.ocp.maneuvers import ManeuverOptions
 
-    options = ManeuverOptions(refine=not args.no_refine, **{k: getattr(args, k) for k in OPTION_FIELDS})
+    options = ManeuverOptions(refine=not args.no_refine, **{k: getattr(args, k) for k in OPTION_FIELDS},
+                              path_file=None if args.path_file is None else str(args.path_file))
     with iteration_line(NAME, getattr(args, "quiet", False)) as progress:
-        res, summary = solve_maneuver(args.name, options, guess=args.guess, out=args.out, baseline=args.baseline,
+        res, summary = solve_maneuver(name, options, guess=args.guess, out=args.out, baseline=args.baseline,
                                       guess_noise=args.guess_noise != "none", nmpc_slip_max=args.nmpc_slip_max,
                                       log=print, progress=progress)
-    print(f"{args.name} (tire set {summary['tire_set']}): {res.status_text} ({summary['message']}), "
+    where = "" if args.path_file is None else f" on {str(args.path_file)!r}"
+    print(f"{name}{where} (tire set {summary['tire_set']}): {res.status_text} ({summary['message']}), "
           f"T = {summary['final_time_s']:.4f} s, "
           f"{summary['iterations']} iterations, {summary['solve_time_s']:.2f} s solve, "
           f"verify position error {summary['verify_max_position_error_m']:.2e} m, "
           f"roll {summary['verify_max_roll_error_deg']:.2e} deg; baseline {summary['baseline_time_s']} s "
           f"({summary['baseline_controller']})")
     return 0 if res.success else 1
+
+
+def _lap_name(args, ConfigError) -> str:
+    """The maneuver's name: ``args.name``, or the path-file lap's after its file is checked (before any work)."""
+    if args.path_file is None:
+        if args.name is None:
+            raise ConfigError(f"no maneuver; accepted: a name ({', '.join(MANEUVERS)}) or --path-file CSV")
+        return args.name
+    file = str(args.path_file)
+    if args.name is not None:
+        raise ConfigError(f"--path-file = {file!r} with maneuver {args.name!r}: one curve only; accepted: one of the "
+                          "two")
+    for option, on in (("--guess nmpc", args.guess == "nmpc"), ("--baseline", args.baseline)):
+        if on:
+            raise ConfigError(f"{option} with --path-file = {file!r}: the feedback laps run on the catalogue's "
+                              f"curves; accepted: --path-file without {option.split()[0]}")
+    from singletrack.ocp.maneuvers.laps import PATH_FILE_LAP, lap_reference
+    from singletrack.ocp.maneuvers.options import ManeuverOptions
+
+    try:  # a bad or open file is refused before any work, naming its row
+        lap_reference(PATH_FILE_LAP, ManeuverOptions(path_file=file))
+    except ConfigError as exc:
+        raise ConfigError(f"--path-file: {exc}") from None
+    return PATH_FILE_LAP

@@ -10,7 +10,9 @@ before any numerical module is imported. The groups follow the issue:
 - ``unchecked``: values that were accepted before, and options ignored in combination;
 - ``nonfinite``: nan, inf and text on every numeric option;
 - ``tireset``: unknown ``--tire-set`` names and the combinations it cannot serve;
-- ``pathfile``: ``--path-file`` CSVs that are missing, empty, too short, duplicated, cusped or not numbers.
+- ``pathfile``: ``--path-file`` CSVs that are missing, empty, too short, duplicated, cusped or not numbers
+  (topp and maneuver), and the combinations each command cannot serve (maneuver: an open path,
+  a maneuver name, ``--guess nmpc``, ``--baseline``).
 
 Faults the test process cannot cause for real are emulated, and the case's id says so:
 ``os.access`` and file modes do not stop root, so "read-only" and "permission" make the
@@ -150,6 +152,8 @@ BAD_VALUES = {
                                        ["--tire-set", "--baseline"]),
     "tireset/compare-unknown": (["compare", "--tire-set", "slick"], ["--tire-set", "slick"]),
     "tireset/compare-number": (["compare", "--tire-set", "1.2"], ["--tire-set", "1.2"]),
+    # pathfile: maneuver needs a name or a path file
+    "pathfile/maneuver-neither": (["maneuver"], ["no maneuver", "--path-file"]),
 }
 
 #: Every numeric option, with the arguments its command needs (nonfinite group: nan, inf, -inf, text).
@@ -233,9 +237,20 @@ PATH_FILES = {
 }
 
 
-@pytest.mark.parametrize("kind", sorted(PATH_FILES))
-def test_path_file_faults(kind, tmp_path, capsys):
-    text, extra, fragments = PATH_FILES[kind]
+_CLOSED_ROWS = _GOOD_ROWS + "0,0\n"
+#: maneuver: every file fault above (the argument-free ones) plus its own combinations
+MANEUVER_PATH_FILES = {
+    **{kind: case for kind, case in PATH_FILES.items() if not case[1]},
+    "cusp-at-closure": ("0,0\n10,0\n20,0\n30,0\n20,0.1\n10,0.1\n0,0\n", [], ["--path-file", "row 1", "cusp"]),
+    "open": (_GOOD_ROWS, [], ["--path-file", "open path", "last row"]),
+    "with-name": (_CLOSED_ROWS, ["agile-eight-laptime"], ["--path-file", "agile-eight-laptime", "one curve"]),
+    "guess-nmpc": (_CLOSED_ROWS, ["--guess", "nmpc"], ["--path-file", "--guess nmpc"]),
+    "baseline": (_CLOSED_ROWS, ["--baseline"], ["--path-file", "--baseline"]),
+}
+
+
+def _path_file_case(command, cases, kind, tmp_path, capsys):
+    text, extra, fragments = cases[kind]
     src = tmp_path / "src"
     src.mkdir()
     path = src / "waypoints.csv"
@@ -247,9 +262,21 @@ def test_path_file_faults(kind, tmp_path, capsys):
         path.write_text(text)
     before = _files(src)
     out = tmp_path / "out"
-    code, err = _run(["topp", "--path-file", str(path), *extra, "--out", str(out)], capsys)
+    names = [a for a in extra if command == "maneuver" and a.endswith("laptime")]  # a positional maneuver name
+    rest = [a for a in extra if a not in names]
+    code, err = _run([command, *names, "--path-file", str(path), *rest, "--out", str(out)], capsys)
     _check(code, err, 2, [*fragments, "waypoints.csv"])
     assert _files(out) == set() and _files(src) == before, "a refused run leaves no file"
+
+
+@pytest.mark.parametrize("kind", sorted(PATH_FILES))
+def test_path_file_faults(kind, tmp_path, capsys):
+    _path_file_case("topp", PATH_FILES, kind, tmp_path, capsys)
+
+
+@pytest.mark.parametrize("kind", sorted(MANEUVER_PATH_FILES))
+def test_maneuver_path_file_faults(kind, tmp_path, capsys):
+    _path_file_case("maneuver", MANEUVER_PATH_FILES, kind, tmp_path, capsys)
 
 
 # ---------------------------------------------------------------------------------------------- out group
