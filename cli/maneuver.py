@@ -38,16 +38,18 @@ def add_arguments(parser):
                         choices=("radau", "hermite-simpson", "multiple-shooting"))
     parser.add_argument("-N", type=integer("-N", 4, lim.MAX_MESH), default=d["N"],
                         help=f"mesh intervals, 4 to {lim.MAX_MESH}")
-    parser.add_argument("--degree", type=integer("--degree", 1, lim.MAX_DEGREE), default=d["degree"],
-                        help=f"Radau degree, 1 to {lim.MAX_DEGREE}")
-    parser.add_argument("--corridor", type=positive("--corridor", "m", lim.MAX_CORRIDOR), default=d["corridor"],
-                        help=f"half width w, m, at most {lim.MAX_CORRIDOR:g}")
+    parser.add_argument("--degree", type=integer("--degree", 1, lim.MAX_DEGREE), default=None,
+                        help=f"Radau degree, 1 to {lim.MAX_DEGREE} (default {d['degree']}); --transcription radau only")
+    parser.add_argument("--corridor", type=positive("--corridor", "m", lim.MAX_CORRIDOR), default=None,
+                        help=f"half width w of the laps' corridor, m, at most {lim.MAX_CORRIDOR:g} (default "
+                             f"{d['corridor']:g}); not with lane-change (its cones are fixed)")
     parser.add_argument("--max-iter", type=integer("--max-iter", 1, lim.MAX_ITER), default=d["max_iter"],
                         help=f"solver iterations, 1 to {lim.MAX_ITER}")
     parser.add_argument("--no-refine", action="store_true", help="no automatic mesh refinement")
-    parser.add_argument("--formulation", default=d["formulation"], choices=("spatial", "time"),
+    parser.add_argument("--formulation", default=None, choices=("spatial", "time"),
                         help="independent variable of the laps: the curve parameter (curvilinear coordinates) "
-                             "or time (free final time)")
+                             f"or time (free final time); default {d['formulation']}; not with lane-change (always "
+                             "in time)")
     parser.add_argument("--tire", default=d["tire"], choices=("coupled_smooth", "smooth"),
                         help="tire law of the OCP: smooth coupled (2.61)-(2.62) or smooth Table 2.1 (2.28)-(2.30)")
     parser.add_argument("--tire-set", default="table-2-1", choices=TIRE_SETS,
@@ -77,6 +79,7 @@ def run(args) -> int:
     from singletrack.errors import ConfigError
 
     name = _lap_name(args, ConfigError)
+    _ignored_in_combination(args, name, ConfigError)
     for option, value in (("--guess-noise", args.guess_noise), ("--nmpc-slip-max", args.nmpc_slip_max)):
         if value is not None and args.guess != "nmpc":
             raise ConfigError(f"{option} = {value!r} with --guess = {args.guess!r}: it sets the NMPC lap of --guess "
@@ -128,3 +131,19 @@ def _lap_name(args, ConfigError) -> str:
     except ConfigError as exc:
         raise ConfigError(f"--path-file: {exc}") from None
     return PATH_FILE_LAP
+
+
+def _ignored_in_combination(args, name: str, ConfigError) -> None:
+    """Refuse an option the run would ignore, naming both; then fill the defaults left as None."""
+    if name == "lane-change":
+        for option, value in (("--corridor", args.corridor), ("--formulation", args.formulation),
+                              ("--guess", "topp" if args.guess == "topp" else None)):
+            if value is not None:
+                raise ConfigError(f"{option} = {value!r} with lane-change: the lane change has fixed cones, is solved "
+                                  "in time from its own guess; accepted: a lap maneuver or no " + option)
+    if args.degree is not None and args.transcription != "radau":
+        raise ConfigError(f"--degree = {args.degree!r} with --transcription = {args.transcription!r}: the degree is "
+                          "Radau's; accepted: --transcription radau or no --degree")
+    for key in ("degree", "corridor", "formulation"):
+        if getattr(args, key) is None:
+            setattr(args, key, DEFAULTS[key])
