@@ -121,6 +121,23 @@ def test_circle_lap_is_the_steady_cornering_limit(tmp_path):
     np.testing.assert_allclose(r, R - options.corridor, atol=R * e + 1e-6)
 
 
+def test_time_formulation_guess_lies_on_the_file_curve(tmp_path):
+    """The time formulation's foot-point rows (e_t, e_n) on the file's curve vanish along its kinematic guess."""
+    f = _circle(tmp_path, 20.0, 48)
+    ocp, md, guess = build_maneuver(PATH_FILE_LAP, ManeuverOptions(N=8, formulation="time", path_file=str(f)))
+    fun, lo, hi = ocp._path[0].fun, ocp._path[0].lower, ocp._path[0].upper
+    vals = np.array([np.array(fun(guess.x[k], guess.u[k], md.p_default)).ravel() for k in range(0, guess.t.size, 23)])
+    # the guess's points are the path's own (tau_of_s: Newton to ~1e-10 m on the arc-length table)
+    np.testing.assert_allclose(vals, 0.0, atol=1e-6)
+    assert list(lo) == [0.0, -1.5] and list(hi) == [0.0, 1.5]
+    # moved 0.7 m along the left normal (-sin psi, cos psi): e_t stays 0, e_n = 0.7 (the tangent is right)
+    ix = md.x.index
+    x = guess.x[40].copy()
+    x[ix("X")] -= 0.7 * math.sin(x[ix("psi")])
+    x[ix("Y")] += 0.7 * math.cos(x[ix("psi")])
+    np.testing.assert_allclose(np.array(fun(x, guess.u[40], md.p_default)).ravel(), [0.0, 0.7], atol=1e-6)
+
+
 def test_open_path_and_name_mismatch_are_refused(tmp_path):
     x = np.linspace(0.0, 50.0, 11)
     f_open = _write(tmp_path / "open.csv", zip(x, 5.0 * np.sin(x / 8.0)))
