@@ -64,6 +64,11 @@ failed on 8 of its 40 intervals: not stiffness (the Jacobian's eigenvalues
 stay below 100 1/s along those intervals), and not the smooth tire or
 ``v_eps``.
 
+Paths from a file: with ``ManeuverOptions.path_file`` the maneuver `PATH_FILE_LAP` laps the
+closed curve of that CSV (`lap_reference`: a `singletrack.ocp.paths.WaypointCurve`, the periodic
+quintic spline of ``--path-file`` written as CasADi piecewise polynomials, with ``tau`` its
+chord-length parameter); everything above applies unchanged.
+
 Time formulation's boundary conditions: ``tau(0) = 0``, ``tau(T) = tau_end``,
 periodic conditions on the motorcycle states but ``X, Y`` and an equal
 normal offset ``e_n(T) = e_n(0)`` (which makes ``X, Y`` periodic without a
@@ -309,6 +314,7 @@ def time_domain_lap(res: OCPResult, sm: Model, options: ManeuverOptions, name: s
     the spatial solve's statistics and ``formulation = "spatial"``.
     """
     md = maneuver_model(name, options)
+    period = float(lap_reference(name, options).period)
     xb, t = to_cartesian(sm, res.x)
     tau = res.state("tau")
     dt = np.diff(t)
@@ -322,8 +328,7 @@ def time_domain_lap(res: OCPResult, sm: Model, options: ManeuverOptions, name: s
         path_function=_lap_path_function(name, md, options),
         verified=res.verified, verify_reasons=res.verify_reasons, warnings=res.warnings,
         chattering=res.chattering,
-        x_scale=np.array([LAP_X_SCALE.get(n, float(lap_reference(name, options).period) if n == "tau" else 1.0)
-                          for n in md.state_names]),
+        x_scale=np.array([LAP_X_SCALE.get(n, period if n == "tau" else 1.0) for n in md.state_names]),
     )
 
 def _lap_path_function(name: str, md: Model, options: ManeuverOptions) -> ca.Function:
