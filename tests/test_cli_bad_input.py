@@ -402,7 +402,7 @@ def test_missing_optional_package_names_the_extra(argv, tmp_path, capsys, monkey
     monkeypatch.setitem(sys.modules, "cvxpy", None)
     out = tmp_path / "out"
     code, err = _run([*argv, "--out", str(out)], capsys)
-    _check(code, err, 1, ["cvxpy", "singletrack[convex]"])
+    _check(code, err, 1, ["--method", "cvxpy", "singletrack[convex]"])
     assert _files(out) == set()
 
 

@@ -31,7 +31,7 @@ def solve_socp(problem: TOPPProblem, solver: str = "CLARABEL") -> MethodOutput:
 
     Raises `ConfigError` for a power limit; a failed solve is returned, not raised.
     """
-    cp = require("cvxpy", "TOPP method 'socp'")
+    cp = require("cvxpy", "TOPP method='socp' (CLI: --method socp)")
 
     comp = CompiledStages.of(problem.stages)
     if comp.power.shape[0]:
