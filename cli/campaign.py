@@ -33,7 +33,8 @@ SCENARIOS = ("eight-tracking", "eight-path", "agile-eight")
 PERTURBED = ("m", "h_b", "tire_stiffness", "delay", "noise")
 #: `singletrack.analysis.campaign.sweep.SWEEP_PARAMETERS`, the TOPP paths/models and the maneuvers (copied for --help).
 SWEEP_PARAMETERS = {"topp": ("mu", "grid"),
-                    "ocp": ("corridor", "slip_margin", "phi_max_deg", "steer_max_deg", "steer_rate_max", "v_min")}
+                    "ocp": ("corridor", "slip_margin", "phi_max_deg", "steer_max_deg", "steer_rate_max", "v_min",
+                            "friction_scale", "h_b")}
 TOPP_PATHS = ("eight", "agile-eight", "general", "eight-25m")
 MANEUVERS = ("agile-eight-laptime", "eight-laptime", "lane-change")
 #: `singletrack.analysis.campaign.doa.DOA_SYSTEMS` at start-up (copied for --help).
@@ -111,8 +112,9 @@ def add_arguments(parser):
                        description="One case per value of one parameter: the TOPP lap time against mu (friction "
                                    "coefficient / road-friction factor) or the grid, or the minimum-time OCP lap "
                                    "against a ManeuverOptions field (corridor half width, slip margin, lean and steer "
-                                   "limits). summary.json has the per-value status and lap time. The OCP takes the "
-                                   "motorcycle's default parameters: a friction scale or h_b is not sweepable there.")
+                                   "limits) or a parameter of the motorcycle (friction_scale: a factor on the tire "
+                                   "laws' force gains and so on their peak friction; h_b: the CoG height, m). "
+                                   "summary.json has the per-value status and lap time.")
     p.add_argument("--kind", choices=tuple(SWEEP_PARAMETERS), required=True, help="topp or ocp")
     p.add_argument("--parameter", required=True, metavar="P",
                    help="swept parameter; topp: " + ", ".join(SWEEP_PARAMETERS["topp"]) + "; ocp: "

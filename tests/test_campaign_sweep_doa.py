@@ -45,7 +45,13 @@ def cluster():
     ("topp", "mu", [1.0], {"maneuver": "lane-change"}),     # a setting of the other kind
     ("ocp", "corridor", [-0.5], {}),                        # a negative corridor width
     ("ocp", "phi_max_deg", [95.0], {}),                     # lean limit beyond 90 deg
-    ("ocp", "mu", [1.0], {}),                               # the OCP has no friction hook (module docstring)
+    ("ocp", "mu", [1.0], {}),                               # the OCP's friction is friction_scale
+    ("ocp", "h_b", [-0.1], {}),                             # a negative CoG height
+    ("ocp", "friction_scale", [0.0], {}),                   # friction scale must be > 0
+    ("ocp", "friction_scale", [2.0], {}),                   # peaks 5.6 > MU_MAX = 5
+    ("ocp", "corridor", [1.0], {"parameters": (("mass", 300.0),)}),  # not a parameter name
+    ("ocp", "corridor", [1.0], {"parameters": (("m", -1.0),)}),      # a negative mass
+    ("ocp", "h_b", [0.7], {"parameters": (("h_b", 0.5),)}),  # the swept parameter fixed as well
 ])
 def test_sweep_cases_reject_bad_specs_before_running(kind, parameter, values, fixed):
     with pytest.raises(ConfigError):
@@ -108,6 +114,49 @@ def test_ocp_sweep_wider_corridor_is_not_slower(cluster, tmp_path):
     pts = json.loads((out / "summary.json").read_text())["sweep"]["points"]
     assert all(p["success"] for p in pts)
     assert pts[1]["lap_time_s"] <= pts[0]["lap_time_s"] * (1 + 1e-6)  # Ipopt's tol 1e-8 on a ~2.5 s lap
+
+
+def test_friction_scale_multiplies_both_laws_peaks():
+    from singletrack.models.tires.sets import law_peaks
+    from singletrack.ocp.maneuvers import ManeuverOptions
+    from singletrack.ocp.maneuvers.models import maneuver_params
+
+    p0, t0 = maneuver_params(ManeuverOptions())
+    p1, t1 = maneuver_params(ManeuverOptions(parameters=(("friction_scale", 0.5), ("h_b", 0.7))))
+    for a, b in zip(law_peaks(p0) + law_peaks(p0, t0), law_peaks(p1) + law_peaks(p1, t1)):
+        assert b == pytest.approx(0.5 * a, rel=1e-15)  # k lambda / F_z with k halved: one rounding
+    assert (p1.h_b, p1.lambda_sm, t1.lambda_sm0, p1.m) == (0.7, p0.lambda_sm, t0.lambda_sm0, p0.m)
+
+
+def test_ocp_sweep_model_parameters_obey_mass_scaling(cluster, tmp_path):
+    # Dimensional analysis: multiplying the mass, the inertias, the drag coefficient, F_z_nominal and
+    # (friction_scale) the tire force gains by the same c multiplies every force and every inertia by c,
+    # so the equations of motion (2.16), (2.34) and every constraint are unchanged: the same lane change.
+    # The campaign runs c = 3 (the swept friction scale plus fixed overrides); the reference c = 1 runs
+    # in this process.  Both NLPs have the same optimum; Ipopt stops within tol 1e-8 of it (scaled KKT),
+    # so 1e-6 relative bounds the difference (measured: T equal to the last bit, the speed to 3e-16).
+    from singletrack.analysis.campaign.sweep import ocp_case, run_sweep
+
+    c = 3.0
+    base = {"m": 274.2, "I_xx": 25.0, "I_yy": 70.0, "I_zz": 60.0, "J_s": 0.5, "C_d": 0.18, "F_z_nominal": 1600.0}
+    fixed = {"maneuver": "lane-change", "N": 20}
+    r = run_sweep("ocp", "friction_scale", [c], tmp_path / "s", scheduler=cluster.scheduler_address,
+                  parameters=tuple((k, c * v) for k, v in base.items()), **fixed)
+    assert r.summary["cases_done"] == 1 and r.summary["cases_failed"] == 0
+    scaled = load_records(tmp_path / "s").iloc[0]
+    assert scaled["params.parameters"] == [[k, c * v] for k, v in base.items()]
+    ref = ocp_case(sweep_cases("ocp", "friction_scale", [1.0], **fixed)[0].params, 0)
+    assert ref["success"] and scaled["metrics.success"]
+    assert scaled["metrics.lap_time_s"] == pytest.approx(ref["lap_time_s"], rel=1e-6)
+    assert scaled["metrics.entry_speed_m_s"] == pytest.approx(ref["entry_speed_m_s"], rel=1e-6)
+    # not equal because the overrides were dropped: the model the case builds carries them
+    from singletrack.analysis.campaign.sweep import _maneuver_options
+    from singletrack.ocp.maneuvers import maneuver_model
+
+    md = maneuver_model("lane-change", _maneuver_options(scaled.filter(like="params.").rename(
+        lambda k: k.removeprefix("params.")).to_dict()))
+    P = dict(zip(md.parameter_names, md.p_default))
+    assert all(P[k] == c * v for k, v in base.items()) and P["k_0x"] == c * 30000.0 and P["h_b"] == 0.62
 
 
 # --------------------------------------------------------------------------- DOA

@@ -8,9 +8,11 @@ Two kinds:
 * ``"ocp"``: the minimum-time lap of a maneuver OCP (`singletrack.analysis.maneuver_report.solve_maneuver`)
   against a numeric field of `singletrack.ocp.maneuvers.ManeuverOptions`: ``corridor`` (the
   corridor half width w, m), ``slip_margin`` (the share of the tire peaks the slips may use),
-  ``phi_max_deg``, ``steer_max_deg``, ``steer_rate_max``, ``v_min``.  The OCP takes the motorcycle's
-  parameters from the model's defaults (``p_default``): it has no hook for a friction scale or
-  ``h_b``, so those are not sweepable here.
+  ``phi_max_deg``, ``steer_max_deg``, ``steer_rate_max``, ``v_min``; or against a parameter of the
+  motorcycle (`MODEL_PARAMETERS`) through `ManeuverOptions.parameters`: ``friction_scale`` (a
+  factor on the tire laws' force gains, so on their peak force-to-load ratios at the same peak
+  slips; `singletrack.ocp.maneuvers.models.maneuver_params`) or ``h_b`` (the CoG height, m).  The
+  fixed setting ``parameters`` (``(name, value)`` pairs) overrides other parameters in every case.
 
 Case ids are ``<kind>/<parameter>/<i>`` (``i`` the value's index); ``summary.json`` adds
 ``success_rate`` (keyed by the kind, the solves that succeeded, exact binomial ci95) and
@@ -33,18 +35,21 @@ from singletrack.analysis.campaign.store import STATUS_DONE
 from singletrack.analysis.campaign.summary import binomial_ci95
 from singletrack.errors import ConfigError
 
-__all__ = ["SWEEP_KINDS", "SWEEP_PARAMETERS", "sweep_values", "sweep_cases", "topp_case", "ocp_case", "SweepTally",
-           "run_sweep"]
+__all__ = ["SWEEP_KINDS", "SWEEP_PARAMETERS", "MODEL_PARAMETERS", "sweep_values", "sweep_cases", "topp_case",
+           "ocp_case", "SweepTally", "run_sweep"]
 
 SWEEP_KINDS = ("topp", "ocp")
 #: Parameters each kind sweeps (module docstring).
+#: Parameters of the motorcycle an OCP sweep varies through `ManeuverOptions.parameters`.
+MODEL_PARAMETERS = ("friction_scale", "h_b")
 SWEEP_PARAMETERS = {"topp": ("mu", "grid"),
-                    "ocp": ("corridor", "slip_margin", "phi_max_deg", "steer_max_deg", "steer_rate_max", "v_min")}
+                    "ocp": ("corridor", "slip_margin", "phi_max_deg", "steer_max_deg", "steer_rate_max", "v_min",
+                            *MODEL_PARAMETERS)}
 #: Fixed settings each kind accepts (with their defaults).
 SWEEP_FIXED = {"topp": {"path": "eight", "model": "point-mass", "mu": None, "grid": 400, "method": "reachability",
                         "periodic": False},
                "ocp": {"maneuver": "eight-laptime", "N": 40, "max_iter": 2000, "refine": False,
-                       "guess": "kinematic"}}
+                       "guess": "kinematic", "parameters": ()}}
 
 
 def sweep_values(values=None, value_range=None, samples: int | None = None) -> list[float]:
@@ -86,6 +91,8 @@ def sweep_cases(kind: str, parameter: str, values, *, seed: int = 0, **fixed) ->
     if unknown:
         raise ConfigError(f"sweep settings {sorted(unknown)} for kind {kind!r}; accepted: {sorted(SWEEP_FIXED[kind])}")
     base = {**SWEEP_FIXED[kind], **{k: v for k, v in fixed.items() if v is not None}}
+    if kind == "ocp":
+        base["parameters"] = _fixed_parameters(base["parameters"], parameter)
     values = [float(v) for v in values]
     seed = integer("seed", seed, minimum=0)
     cases = []
@@ -122,12 +129,32 @@ def _check(kind: str, params: dict) -> None:
         _maneuver_options(params)
 
 
+def _fixed_parameters(value, swept: str) -> list[list]:
+    """The fixed ``parameters`` setting as JSON pairs ``[[name, value], ...]`` (names checked when the options are)."""
+    pairs = value.items() if isinstance(value, dict) else value
+    try:
+        pairs = [[str(k), float(v)] for k, v in pairs]
+    except (TypeError, ValueError):
+        raise ConfigError(f"parameters = {value!r}; accepted: (name, value) pairs") from None
+    if any(k == swept for k, _ in pairs):
+        raise ConfigError(f"parameters = {value!r} fix the swept parameter {swept!r}; accepted: other names")
+    return pairs
+
+
 def _maneuver_options(params: dict):
+    """The `ManeuverOptions` of an OCP case; a model parameter is checked by building its parameter sets."""
     from singletrack.ocp.maneuvers import ManeuverOptions
+    from singletrack.ocp.maneuvers.models import maneuver_params
 
     fields = {k: params[k] for k in ("N", "max_iter", "refine")}
-    fields[params["parameter"]] = float(params["value"])
-    return ManeuverOptions(**fields)
+    pairs = [(str(k), float(v)) for k, v in params.get("parameters", ())]
+    if params["parameter"] in MODEL_PARAMETERS:
+        pairs.append((params["parameter"], float(params["value"])))
+    else:
+        fields[params["parameter"]] = float(params["value"])
+    options = ManeuverOptions(**fields, parameters=tuple(pairs))
+    maneuver_params(options)  # unknown names, a negative h_b, a friction scale <= 0: ConfigError before running
+    return options
 
 
 def topp_case(params: dict, seed: int) -> dict:
@@ -146,7 +173,8 @@ def topp_case(params: dict, seed: int) -> dict:
 
 
 def ocp_case(params: dict, seed: int) -> dict:
-    """One maneuver OCP: ``lap_time_s`` (the final time), ``status``, ``success``, ``iterations``, ``solve_time_s``."""
+    """One maneuver OCP: ``lap_time_s`` (the final time), ``entry_speed_m_s`` (the lane change's objective),
+    ``status``, ``success``, ``iterations``, ``solve_time_s``."""
     from singletrack.analysis.maneuver_report import solve_maneuver
 
     t0 = time.perf_counter()
@@ -154,6 +182,7 @@ def ocp_case(params: dict, seed: int) -> dict:
     ok = bool(res.success)
     return {"parameter": params["parameter"], "value": params["value"], "status": str(summary["status"]),
             "success": ok, "lap_time_s": float(summary["final_time_s"]) if ok else None,
+            "entry_speed_m_s": summary.get("entry_speed_m_s") if ok else None,
             "iterations": summary.get("iterations"), "solve_time_s": time.perf_counter() - t0,
             "message": str(summary.get("message", ""))[:300]}
 

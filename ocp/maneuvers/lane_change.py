@@ -48,8 +48,8 @@ import numpy as np
 from singletrack._validate import in_range, integer, nonnegative, one_of, positive
 from singletrack.models.ch2_motorcycle import MotorcycleOptions, motorcycle
 from singletrack.models.core import Model
-from singletrack.models.tires.sets import tire_set_params
 from singletrack.ocp.contact_limits import contact_limit_rows, tire_and_steer_rows
+from singletrack.ocp.maneuvers.models import maneuver_params
 from singletrack.ocp.maneuvers.options import ManeuverOptions
 from singletrack.ocp.ocp import OCP, InitialGuess
 from singletrack.ocp.transcription import TranscriptionOptions
@@ -205,7 +205,7 @@ def build_lane_change(options: ManeuverOptions, lc: LaneChange | None = None, *,
         contact_limits = getattr(options, "contact_limits", True)
     in_range("ManeuverOptions.slip_margin", options.slip_margin, 0.0, 1.0, closed=(False, True))
     tire = one_of("build_lane_change: tire", getattr(options, "tire", "smooth"), ("smooth", "coupled_smooth"))
-    params, tire_params = tire_set_params(getattr(options, "tire_set", "table-2-1"))
+    params, tire_params = maneuver_params(options)
     md = motorcycle(params, tire_params=tire_params, options=MotorcycleOptions(tire=tire, sharpness=options.sharpness))
     v_g = options.v_guess or 12.0
     T_g = lc.length / v_g

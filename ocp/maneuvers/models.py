@@ -4,7 +4,8 @@
 `singletrack.ocp.maneuvers.run_maneuver`; `augmented_model` adds ``tau`` and
 its rate ``nu`` to a model; `lissajous_reference` and `maneuver_curve` give the
 reference curves (2.66)-(2.67) of the laps, `foot_offsets` the rear contact's
-offsets from them.
+offsets from them.  `maneuver_params` gives the parameters of the model:
+the tire set's, with `ManeuverOptions.parameters` applied.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import math
 
 import casadi as ca
 
+from singletrack._validate import named_pairs
 from singletrack.errors import ConfigError
 from singletrack.models.ch2_motorcycle import MotorcycleOptions, motorcycle
 from singletrack.models.core import Model, ModelInfo
@@ -21,7 +23,13 @@ from singletrack.ocp import paths
 from singletrack.ocp.maneuvers.options import MANEUVERS, ManeuverOptions
 
 __all__ = ["augmented_model", "lissajous_reference", "maneuver_curve", "curve_point_sym", "foot_offsets",
-           "LAP_X_SCALE", "lap_motorcycle", "maneuver_model"]
+           "LAP_X_SCALE", "lap_motorcycle", "maneuver_model", "maneuver_params", "parameter_names",
+           "FRICTION_SCALE"]
+
+#: The pseudo-parameter of `ManeuverOptions.parameters` that scales the tire laws' force gains.
+FRICTION_SCALE = "friction_scale"
+#: Force gains a friction scale multiplies: Table 2.1's piecewise law and Sec. 2.6.1's coupled law.
+_GAINS = {"params": ("k_lambda", "k_gamma", "k_phi"), "tire_params": ("k_0x", "k_0y")}
 
 
 def augmented_model(base: Model) -> Model:
@@ -81,9 +89,73 @@ def foot_offsets(tr: paths.LissajousTrajectory, md: Model, x):
 
 LAP_X_SCALE = {"X": 10.0, "Y": 10.0, "v_rx": 10.0, "phi_b": 0.5, "sigma": 0.2}  # typical magnitudes
 
-def lap_motorcycle(options: ManeuverOptions) -> Model:
-    """The Ch.2 motorcycle of the maneuvers: ``options.tire`` law with the gains of ``options.tire_set``."""
+def parameter_names() -> tuple[str, ...]:
+    """The names `ManeuverOptions.parameters` accepts: Table 2.1's, Sec. 2.6.1's and `FRICTION_SCALE`."""
+    from singletrack.models.params import load_params
+
+    names = list(load_params("motorcycle").as_dict())
+    names += [n for n in load_params("coupled_tire").as_dict() if n not in names]
+    return (*names, FRICTION_SCALE)
+
+
+def _overrides(value) -> tuple[tuple[str, float], ...]:
+    """``ManeuverOptions.parameters`` as ``((name, value), ...)``, names known and once, values finite."""
+    pairs = value.items() if isinstance(value, dict) else value
+    try:
+        pairs = [(k, v) for k, v in pairs]
+    except (TypeError, ValueError):
+        raise ConfigError(f"ManeuverOptions.parameters = {value!r}; accepted: (name, value) pairs") from None
+    names = [k for k, _ in pairs]
+    if len(set(names)) != len(names):
+        raise ConfigError(f"ManeuverOptions.parameters names {names}; accepted: each name once")
+    return named_pairs("ManeuverOptions.parameters", dict(pairs), parameter_names(), accepted_value="finite",
+                       check=math.isfinite)
+
+
+def maneuver_params(options: ManeuverOptions | None = None):
+    """``(MotorcycleParams, CoupledTireParams)`` of a maneuver's model.
+
+    The gains of ``options.tire_set`` (`tire_set_params`), then ``options.parameters``: a named
+    value replaces the parameter in every set that has it (``lambda_max``, ``alpha_x`` and
+    ``alpha_y`` are in both; the coupled laws use Sec. 2.6.1's), and `FRICTION_SCALE` ``c``
+    multiplies the force gains ``k_lambda, k_gamma, k_phi`` (2.28)-(2.30) and ``k_0x, k_0y``
+    (2.61)-(2.62), so both laws' peak force-to-load ratios (`law_peaks`) scale by ``c`` at the same
+    peak slips (the shape the ``road`` tire set scales, `singletrack.models.tires.sets`).
+
+    Raises
+    ------
+    ConfigError
+        An unknown name, a name given twice, a value the parameter schema rejects (a negative
+        mass, ``l_b >= l``), a friction scale <= 0, or gains whose peak exceeds ``MU_MAX``.
+    """
+    from singletrack.models.tires.sets import law_peaks
+    from singletrack.ocp.topp.constraints import MU_MAX
+
+    options = options or ManeuverOptions()
     params, tire_params = tire_set_params(getattr(options, "tire_set", "table-2-1"))
+    pairs = dict(_overrides(getattr(options, "parameters", ())))
+    scale = pairs.pop(FRICTION_SCALE, None)
+    p_names, t_names = set(params.as_dict()), set(tire_params.as_dict())
+    if any(k in p_names for k in pairs):
+        params = params.with_overrides(**{k: v for k, v in pairs.items() if k in p_names})
+    if any(k in t_names for k in pairs):
+        tire_params = tire_params.with_overrides(**{k: v for k, v in pairs.items() if k in t_names})
+    if scale is not None:
+        if not scale > 0:
+            raise ConfigError(f"ManeuverOptions.parameters[{FRICTION_SCALE!r}] = {scale!r}; accepted: > 0")
+        params = params.with_overrides(**{k: scale * getattr(params, k) for k in _GAINS["params"]})
+        tire_params = tire_params.with_overrides(**{k: scale * getattr(tire_params, k)
+                                                    for k in _GAINS["tire_params"]})
+    peak = max(*law_peaks(params), *law_peaks(params, tire_params))
+    if peak > MU_MAX:
+        raise ConfigError(f"ManeuverOptions.parameters = {getattr(options, 'parameters', ())!r} give a peak "
+                          f"force-to-load ratio {peak:.6g}; accepted: peaks <= {MU_MAX:g} (road tyres peak near 1.2)")
+    return params, tire_params
+
+
+def lap_motorcycle(options: ManeuverOptions) -> Model:
+    """The Ch.2 motorcycle of the maneuvers: ``options.tire`` law with the parameters of `maneuver_params`."""
+    params, tire_params = maneuver_params(options)
     return motorcycle(params, tire_params=tire_params,
                       options=MotorcycleOptions(tire=options.tire, sharpness=options.sharpness))
 

@@ -99,6 +99,14 @@ class ManeuverOptions:
         guess) and start the minimum-time OCP from its solution.  Off by
         default: at N = 40 the tracking phase stopped with
         Error_In_Step_Computation while the direct minimum-time solve converged.
+    parameters : tuple of (str, float) pairs
+        Overrides of the motorcycle's parameters, applied after ``tire_set``
+        (`singletrack.ocp.maneuvers.models.maneuver_params`): a Table 2.1 or
+        Sec. 2.6.1 parameter by name, in SI units (e.g. ``(("h_b", 0.7),)``),
+        or ``"friction_scale"``, a factor on the tire laws' force gains (the
+        peak force-to-load ratios scale by it, the peak slips are kept).  An
+        unknown name or a non-physical value is a `ConfigError` when the
+        model is built, before any solve.
     """
 
     N: int = 40
@@ -126,6 +134,7 @@ class ManeuverOptions:
     slip_margin: float = 0.9
     load_loop_margin: float = 0.25
     slip_regularization: float = 0.0
+    parameters: tuple = ()
 
     def __post_init__(self) -> None:
         integer("ManeuverOptions.N", self.N, minimum=4)
