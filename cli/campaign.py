@@ -6,7 +6,7 @@
 ``singletrack campaign sweep --kind topp|ocp --parameter P (--values V1,V2,... | --range LOW,HIGH --samples N)
 [--path ... --model ... --grid ... | --maneuver ... -N ...] --workers W [--scheduler ADDR] [--resume] --out DIR``
 
-``singletrack campaign doa --system NAME --samples N --seed K [--t-final S] [--chunk C] --workers W
+``singletrack campaign doa --system NAME --samples N --seed K [--t-final S] [--chunk C] [--speed V] --workers W
 [--scheduler ADDR] [--resume] --out DIR``
 """
 
@@ -38,7 +38,8 @@ SWEEP_PARAMETERS = {"topp": ("mu", "grid"),
 TOPP_PATHS = ("eight", "agile-eight", "general", "eight-25m")
 MANEUVERS = ("agile-eight-laptime", "eight-laptime", "lane-change")
 #: `singletrack.analysis.campaign.doa.DOA_SYSTEMS` at start-up (copied for --help).
-DOA_SYSTEMS = ("stationary-bicycle", "gyro-bicycle", "rider-bicycle", "van-der-pol")
+DOA_SYSTEMS = ("stationary-bicycle", "gyro-bicycle", "rider-bicycle", "van-der-pol", "motorcycle-eic",
+               "motorcycle-nmpc")
 
 
 def _numbers(option: str, count: int | None = None):
@@ -145,7 +146,8 @@ def add_arguments(parser):
                        description="Draws --samples initial states uniformly in the system's analysis box (chunk i "
                                    "from default_rng([K, i])), simulates each chunk as one case and assembles the "
                                    "region: converged fraction with its exact binomial 95% interval, area, "
-                                   "region.json.")
+                                   "region.json. motorcycle-eic and motorcycle-nmpc: the moving motorcycle's "
+                                   "closed loop, initial (roll deg, roll rate deg/s), one 5 s run per sample.")
     p.add_argument("--system", choices=DOA_SYSTEMS, required=True, help="closed loop")
     p.add_argument("--samples", type=integer("--samples", minimum=1), required=True, metavar="N",
                    help="initial states in all")
@@ -153,8 +155,11 @@ def add_arguments(parser):
                    help="campaign seed (default: %(default)s)")
     p.add_argument("--t-final", type=positive("--t-final", "s"), default=None, metavar="S",
                    help="horizon of each simulation, s (default: the system's, as singletrack doa --method sampling)")
-    p.add_argument("--chunk", type=integer("--chunk", minimum=1), default=256, metavar="C",
-                   help="initial states per case (default: %(default)s)")
+    p.add_argument("--chunk", type=integer("--chunk", minimum=1), default=None, metavar="C",
+                   help="initial states per case (default: 256; 8 for the motorcycle)")
+    p.add_argument("--speed", type=positive("--speed", "m/s"), default=None, metavar="M_PER_S",
+                   help="motorcycle-eic/-nmpc: straight-running speed, m/s (default: 12; the model's valid range "
+                        "is checked)")
     _add_engine_arguments(p)
     add_out(p, None, "results/campaign-doa")
     return parser
@@ -216,18 +221,29 @@ def _run_doa(args) -> int:
     """`singletrack.analysis.campaign.doa.run_doa_campaign`, then `assemble_region` into ``region.json``."""
     from singletrack.analysis.campaign.doa import assemble_region, run_doa_campaign
     from singletrack.analysis.io import save_json
+    from singletrack.errors import ConfigError
 
+    system = args.system
+    if args.speed is not None:
+        if not system.startswith("motorcycle-"):
+            raise ConfigError(f"--speed with --system {system}; accepted: only with motorcycle-eic, motorcycle-nmpc")
+        from singletrack.analysis.campaign.doa import DOA_SYSTEMS, motorcycle_doa_system, register_doa_system
+
+        entry = motorcycle_doa_system(system.removeprefix("motorcycle-"), args.speed)
+        if entry.name not in DOA_SYSTEMS:
+            register_doa_system(entry)
+        system = entry.name
     out = args.out or Path("results") / "campaign-doa"
     t0 = time.perf_counter()
-    result = run_doa_campaign(args.system, args.samples, args.seed, out, chunk=args.chunk, t_final=args.t_final,
+    result = run_doa_campaign(system, args.samples, args.seed, out, chunk=args.chunk, t_final=args.t_final,
                               **_engine(args))
     s = result.summary
     region = assemble_region(out)
     st = region.statistics
-    save_json({"system": args.system, "method": "sampling (campaign)", "area": region.area,
+    save_json({"system": system, "method": "sampling (campaign)", "area": region.area,
                "samples": [list(map(float, b)) for b in region.boundary], "statistics": st}, out / "region.json")
     ci = st["fraction_ci95"]
-    print(f"{args.system}: {st['n_converged']}/{st['n_samples']} initial states converged "
+    print(f"{system}: {st['n_converged']}/{st['n_samples']} initial states converged "
           f"({100 * st['fraction']:.1f}%, 95% CI {100 * ci[0]:.1f}-{100 * ci[1]:.1f}%), area {region.area:.4g} "
           f"(95% CI {st['area_ci95'][0]:.4g}-{st['area_ci95'][1]:.4g})")
     print(_tail(s, result, out, t0) + ", region.json")

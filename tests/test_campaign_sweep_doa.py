@@ -220,6 +220,45 @@ def test_doa_registry_takes_new_systems():
         DOA_SYSTEMS.pop(name, None)
 
 
+def test_motorcycle_closed_loop_doa_is_registered_and_runs_in_chunks(cluster, tmp_path):
+    from singletrack.analysis.doa.closed_loop import doa_case
+
+    entry = DOA_SYSTEMS["motorcycle-eic"]
+    system = entry.build()
+    # physics, not the controller: upright running is an equilibrium of plant and EIC (no noise), so the
+    # roll stays exactly 0; rolling outward at 240 deg/s from 59.9 deg passes the 60 deg fall limit
+    # within 0.5 ms, faster than any roll torque can reverse it
+    XT, ok = entry.classify(system, np.array([[0.0, 0.0], [59.9, 240.0]]), 1.0, entry.dt, entry.tol)
+    assert ok.tolist() == [True, False] and XT[0, 0] == 0.0
+    out = tmp_path / "doa"
+    assert main(["campaign", "doa", "--system", "motorcycle-eic", "--samples", "3", "--chunk", "2", "--seed", "5",
+                 "--t-final", "2.0", "--scheduler", cluster.scheduler_address, "--no-progress",
+                 "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["cases_total"] == s["cases_done"] == 2 and s["cases_failed"] == 0
+    assert s["settings"]["controller"] == "eic" and s["settings"]["speed_m_s"] == 12.0
+    # each chunk's flags and final rolls are doa_case's own on the chunk's states, run here in-process
+    # (the same arithmetic in another process: equal to rounding)
+    X0 = np.concatenate([chunk_states(system.box, 5, i, n) for i, n in enumerate((2, 1))])
+    want = [doa_case({"controller": "eic", "speed": 12.0, "phi0_deg": a, "dphi0_deg_s": b, "t_final": 2.0})
+            for a, b in X0]
+    from singletrack.analysis.campaign.store import STORE_NAME, RecordStore
+
+    with RecordStore(out / STORE_NAME) as store:
+        got = [np.load(io.BytesIO(store.artifact(f"motorcycle-eic/{i:04d}", "samples.npz"))) for i in range(2)]
+    assert np.array_equal(np.concatenate([g["X0"] for g in got]), X0)
+    assert np.concatenate([g["converged"] for g in got]).tolist() == [w["success"] for w in want]
+    assert np.allclose(np.concatenate([g["XT"][:, 0] for g in got]), [w["final_roll_deg"] for w in want],
+                       rtol=0, atol=1e-9)
+    assert s["success_rate"]["motorcycle-eic"]["successes"] == sum(w["success"] for w in want)
+    region = json.loads((out / "region.json").read_text())
+    assert region["statistics"]["n_samples"] == 3 and region["statistics"]["state_names"] == ["phi_b", "dphi_b"]
+    # the speed is checked against the model's valid range before anything runs
+    assert main(["campaign", "doa", "--system", "motorcycle-eic", "--samples", "1", "--speed", "200",
+                 "--out", str(tmp_path / "x")]) == 2
+    assert not (tmp_path / "x").exists()
+
+
 def test_cli_copies_match_the_library():
     from singletrack.analysis.campaign.sweep import SWEEP_PARAMETERS
     from singletrack.analysis.topp_report import PATHS

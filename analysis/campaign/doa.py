@@ -15,8 +15,19 @@ The registry
 ------------
 `DOA_SYSTEMS` maps a system name to a `DoaSystem`: how to build the system (``build()``, once per
 worker through the worker's `SolverCache`), how to classify a chunk of initial states, and the
-default horizon, step and tolerance.  ``register_doa_system(DoaSystem(...))`` adds one (e.g. a
-closed-loop motorcycle whose chunks run `simulate`); the case function dispatches on the name.
+default horizon, step and tolerance.  ``register_doa_system(DoaSystem(...))`` adds one; the case
+function dispatches on the name, and `run_doa_campaign` hands the entry to every worker (a worker
+plugin), so a system registered at run time in the driver runs on a cluster too.
+
+The moving motorcycle
+---------------------
+``motorcycle-eic`` and ``motorcycle-nmpc`` (`motorcycle_doa_system`): the closed-loop DOA of EIC or
+NMPC on the Ch.2 motorcycle running straight at `MOTORCYCLE_SPEED` (12 m/s), the initial states
+``(phi_b, dphi_b)`` in deg and deg/s drawn uniformly in the controller's box
+(`singletrack.analysis.doa_motorcycle.BOXES`), each sample one run of
+`singletrack.analysis.doa.closed_loop.doa_case`, converged by its rule (`SUCCESS_RULE`: back within
+``tol`` deg of upright for the last 0.5 s of ``t_final``, no fall, no wheel lift).
+``motorcycle_doa_system(controller, speed)`` makes the entry at another speed.
 """
 
 from __future__ import annotations
@@ -28,8 +39,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from distributed.diagnostics.plugin import WorkerPlugin
 
-from singletrack._validate import integer, nonnegative, positive
+from singletrack._validate import integer, nonnegative, one_of, positive
 from singletrack.analysis.campaign.engine import DEFAULT_CONNECT_TIMEOUT_S, CampaignResult, CaseOutput, run_campaign
 from singletrack.analysis.campaign.report import campaign_report
 from singletrack.analysis.campaign.solvers import SolverCachePlugin, worker_solvers
@@ -39,6 +51,7 @@ from singletrack.analysis.campaign.summary import binomial_ci95
 from singletrack.errors import ConfigError
 
 __all__ = ["DoaSystem", "DOA_SYSTEMS", "register_doa_system", "closed_loop_classifier", "doa_cases",
+           "MotorcycleClosedLoop", "motorcycle_classifier", "motorcycle_doa_system", "MOTORCYCLE_SPEED",
            "doa_chunk_case", "DoaTally", "assemble_region", "run_doa_campaign", "DEFAULT_CHUNK"]
 
 #: Initial states per case: ~0.1-1 s of simulation per chunk on these systems (a few cases per
@@ -60,6 +73,10 @@ class DoaSystem:
         ``X0`` shape (m, n); returns the final states (m, n) and the converged flags (m,) bool.
     t_final, dt, tol : float
         Default horizon (s), step (s) and convergence threshold (state units).
+    info : dict
+        Shown in the campaign's settings; ``info["success_rule"]`` replaces the default rule's text.
+    chunk : int, optional
+        Initial states per case by default (None: `DEFAULT_CHUNK`).
     """
 
     name: str
@@ -69,6 +86,7 @@ class DoaSystem:
     dt: float
     tol: float
     info: dict = field(default_factory=dict)
+    chunk: int | None = None
 
 
 def closed_loop_classifier(system, X0: np.ndarray, t_final: float, dt: float, tol: float):
@@ -100,8 +118,71 @@ def _register_defaults() -> dict:
     return {n: DoaSystem(n, _builder(n), closed_loop_classifier, *v) for n, v in defaults.items()}
 
 
+#: Straight-running speed of the registered motorcycle DOAs, m/s (one of the two speeds of
+#: docs/reproduction.md's motorcycle DOA, inside `closed_loop.speed_range`).
+MOTORCYCLE_SPEED = 12.0
+#: Initial states per case of the motorcycle: one 5 s closed loop takes ~0.2 s (EIC) to ~2 s (NMPC).
+MOTORCYCLE_CHUNK = 8
+
+
+class MotorcycleClosedLoop:
+    """The moving motorcycle under ``controller`` at ``speed`` (m/s), for `motorcycle_classifier`.
+
+    ``state_names = ("phi_b", "dphi_b")`` (deg, deg/s); ``box`` the controller's perturbation box
+    (`singletrack.analysis.doa_motorcycle.BOXES`).
+    """
+
+    state_names = ("phi_b", "dphi_b")
+
+    def __init__(self, controller: str, speed: float):
+        from singletrack.analysis.doa_motorcycle import BOXES
+
+        self.controller, self.speed = controller, float(speed)
+        a, b = BOXES[controller]
+        self.box = (np.array([-a, -b]), np.array([a, b]))
+
+
+def motorcycle_classifier(system: MotorcycleClosedLoop, X0: np.ndarray, t_final: float, dt: float, tol: float):
+    """``(XT, converged)``: one `doa_case` per row of ``X0`` (deg, deg/s), ``tol`` in deg.
+
+    ``XT[:, 0]`` is the final roll (deg); ``XT[:, 1]`` is NaN (`doa_case` does not report the final
+    roll rate).  ``converged`` is `doa_case`'s ``success``.
+    """
+    from singletrack.analysis.doa.closed_loop import doa_case
+
+    XT = np.full((X0.shape[0], 2), np.nan)
+    ok = np.zeros(X0.shape[0], dtype=bool)
+    for k, (phi0, dphi0) in enumerate(np.asarray(X0, dtype=float)):
+        r = doa_case({"controller": system.controller, "speed": system.speed, "phi0_deg": float(phi0),
+                      "dphi0_deg_s": float(dphi0), "t_final": t_final, "dt": dt, "tol_deg": tol})
+        ok[k] = bool(r["success"])
+        if r["final_roll_deg"] is not None:
+            XT[k, 0] = r["final_roll_deg"]
+    return XT, ok
+
+
+def motorcycle_doa_system(controller: str, speed: float = MOTORCYCLE_SPEED, name: str | None = None) -> DoaSystem:
+    """The `DoaSystem` of the motorcycle's closed loop (module docstring); ``name`` default
+    ``motorcycle-<controller>`` at `MOTORCYCLE_SPEED`, else ``motorcycle-<controller>-v<speed>``."""
+    from singletrack.analysis.doa.closed_loop import CONTROLLERS, DEFAULTS, SUCCESS_RULE, check_speed
+
+    one_of("controller", controller, CONTROLLERS)
+    # check_speed imports the model (CasADi) for v_eps: the registered default speed is inside the range
+    speed = float(speed) if speed == MOTORCYCLE_SPEED else check_speed(speed)
+    if name is None:
+        name = f"motorcycle-{controller}" + ("" if speed == MOTORCYCLE_SPEED else f"-v{speed:g}")
+
+    def build():
+        return MotorcycleClosedLoop(controller, speed)
+
+    return DoaSystem(name, build, motorcycle_classifier, DEFAULTS["t_final"], DEFAULTS["dt"], DEFAULTS["tol_deg"],
+                     info={"controller": controller, "speed_m_s": speed, "state_units": ["deg", "deg/s"],
+                           "success_rule": SUCCESS_RULE}, chunk=MOTORCYCLE_CHUNK)
+
+
 #: System name -> `DoaSystem` (module docstring).
 DOA_SYSTEMS: dict[str, DoaSystem] = _register_defaults()
+DOA_SYSTEMS.update({f"motorcycle-{c}": motorcycle_doa_system(c) for c in ("eic", "nmpc")})
 
 
 def register_doa_system(entry: DoaSystem) -> None:
@@ -113,18 +194,19 @@ def register_doa_system(entry: DoaSystem) -> None:
     DOA_SYSTEMS[entry.name] = entry
 
 
-def doa_cases(system: str, samples: int, seed: int, *, chunk: int = DEFAULT_CHUNK, t_final: float | None = None,
+def doa_cases(system: str, samples: int, seed: int, *, chunk: int | None = None, t_final: float | None = None,
               dt: float | None = None, tol: float | None = None) -> list[Case]:
     """The chunks of a DOA campaign: ``ceil(samples / chunk)`` cases with ids ``<system>/<i>``.
 
-    ``t_final``, ``dt``, ``tol`` default to the system's (`DoaSystem`); validated here, before anything runs.
+    ``chunk``, ``t_final``, ``dt``, ``tol`` default to the system's (`DoaSystem`); validated here, before
+    anything runs.
     """
     if system not in DOA_SYSTEMS:
         raise ConfigError(f"system = {system!r}; accepted: {', '.join(DOA_SYSTEMS)}")
     entry = DOA_SYSTEMS[system]
     samples = integer("samples", samples, minimum=1)
     seed = integer("seed", seed, minimum=0)
-    chunk = integer("chunk", chunk, minimum=1)
+    chunk = integer("chunk", chunk if chunk is not None else (entry.chunk or DEFAULT_CHUNK), minimum=1)
     t_final = positive("t_final", entry.t_final if t_final is None else t_final, unit="s")
     dt = positive("dt", entry.dt if dt is None else dt, unit="s")
     if dt > t_final:
@@ -229,7 +311,20 @@ def assemble_region(out: str | Path):
                   solve_time_s=float(sum(r.wall_time_s or 0.0 for r in records)))
 
 
-def run_doa_campaign(system: str, samples: int, seed: int, out: str | Path, *, chunk: int = DEFAULT_CHUNK,
+class _RegistryPlugin(WorkerPlugin):
+    """Worker plugin: puts the campaign's `DoaSystem` into the worker's `DOA_SYSTEMS` (a system
+    registered at run time exists in the driver only; dask pickles the entry with cloudpickle)."""
+
+    name = "singletrack-doa-registry"
+
+    def __init__(self, entry: DoaSystem):
+        self.entry = entry
+
+    def setup(self, worker) -> None:
+        DOA_SYSTEMS.setdefault(self.entry.name, self.entry)
+
+
+def run_doa_campaign(system: str, samples: int, seed: int, out: str | Path, *, chunk: int | None = None,
                      t_final: float | None = None, dt: float | None = None, tol: float | None = None,
                      workers: int | None = None, scheduler: str | None = None, resume: bool = False,
                      progress: bool = False, connect_timeout_s: float = DEFAULT_CONNECT_TIMEOUT_S) -> CampaignResult:
@@ -238,13 +333,15 @@ def run_doa_campaign(system: str, samples: int, seed: int, out: str | Path, *, c
     nonnegative("connect_timeout_s", connect_timeout_s, unit="s")
     cases = doa_cases(system, samples, seed, chunk=chunk, t_final=t_final, dt=dt, tol=tol)
     p = cases[0].params
-    settings = {"campaign": "doa", "system": system, "samples": samples, "seed": seed, "chunk": chunk,
+    entry = DOA_SYSTEMS[system]
+    settings = {"campaign": "doa", "system": system, "samples": samples, "seed": seed, "chunk": p["n"],
                 "t_final_s": p["t_final"], "dt_s": p["dt"], "tol": p["tol"],
                 "sampling": "uniform in the analysis box, chunk i from default_rng([seed, i])",
-                "success_rule": "distance to the attractor <= tol at t_final (a finite final state)"}
+                "success_rule": "distance to the attractor <= tol at t_final (a finite final state)",
+                **{k: v for k, v in entry.info.items() if isinstance(v, (str, int, float, list))}}
     result = run_campaign(doa_chunk_case, cases, out, workers=workers, scheduler=scheduler, resume=resume,
                           tally=DoaTally(system), progress=progress, connect_timeout_s=connect_timeout_s,
                           extra_summary={"settings": settings}, preload=("singletrack.analysis.doa",),
-                          worker_plugins=(SolverCachePlugin(),))
+                          worker_plugins=(_RegistryPlugin(entry), SolverCachePlugin()))
     campaign_report(out)
     return result
