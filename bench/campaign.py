@@ -1,6 +1,7 @@
 """Campaign engine: speed-up of 2 workers over 1 on 40 short closed loops, solver reuse, and the engine's overhead (issue 17).
 
-Run: ``.venv/bin/python bench/campaign.py [--cases 40] [--t-final 0.5] [--controllers nmpc,eic] [--repeats 1]``;
+Run: ``.venv/bin/python bench/campaign.py [--cases 40] [--t-final 0.5] [--controllers nmpc,eic] [--repeats 1]
+[--no-dask-defaults]``;
 writes ``bench/results/campaign.json``.
 
 What is measured (all in this process; the runs alternated ``--repeats`` times):
@@ -24,6 +25,12 @@ What is measured (all in this process; the runs alternated ``--repeats`` times):
   the share of worker time spent outside the case functions (submission, scheduling, transfer,
   the SQLite commit, idle ends).  Also measured on trivial probe cases (no work): the engine's
   cost per case in ms, the floor of that share.
+* **Cluster settings**: with ``--dask-defaults`` (default on) every repeat also runs 1 and 2 workers
+  with dask's default cluster settings (``cluster_config={}``: the worker profiler sampling stacks
+  every 10 ms, the nannies' 100 ms memory polls; the previous engine) beside the engine's
+  `LOCAL_CLUSTER_CONFIG`: ``speedup_2_over_1_dask_defaults`` and ``case_cpu_defaults_over_lean``.
+  ``driver_cpu_share_of_a_core``: the driver process's CPU (client, scheduler, nannies, store)
+  between the first and the last record, per wall second: CPU the workers cannot have.
 * ``cpu_over_wall``: the cases' CPU time over their wall time, and ``cores_obtained``: the cases'
   CPU time over ``cases_wall_s`` (at most the worker count).  The machine has 2 cores shared
   with other jobs; below 1, the workers waited for a core, and the wall speed-up cannot reach 2.
@@ -53,19 +60,29 @@ from singletrack.analysis.io import save_json
 RESULTS = Path(__file__).resolve().parent / "results"
 
 
-def _run(fn, cases, workers: int, preload=(), cache: bool = False) -> dict:
+def _run(fn, cases, workers: int, preload=(), cache: bool = False, cluster_config: dict | None = None) -> dict:
     load_before = os.getloadavg()[0]
+    marks = []  # (wall, driver CPU) at each committed record: the driver's CPU while cases run
+
+    def on_record(record):
+        marks.append((time.perf_counter(), time.process_time()))
+
     with tempfile.TemporaryDirectory(prefix="bench-campaign-") as tmp:
         t0 = time.perf_counter()
         r = run_campaign(fn, cases, Path(tmp) / "c", workers=workers, preload=preload,
-                         worker_plugins=(SolverCachePlugin(),) if cache else ())
+                         worker_plugins=(SolverCachePlugin(),) if cache else (), on_record=on_record,
+                         cluster_config=cluster_config)
         total = time.perf_counter() - t0
         df = load_records(Path(tmp) / "c")
+    (w0, c0), (w1, c1) = marks[0], marks[-1]
     wall = float(df["wall_time_s"].sum())
     cpu = float(df["cpu_time_s"].sum())
     cw = float(r.summary["cases_wall_s"])
     reused = df["metrics.controller_reused"] if "metrics.controller_reused" in df else None
     return {"workers": workers, "solver_cache": cache, "cases": len(cases), "cases_wall_s": cw, "total_s": total,
+            "cluster_config": "dask defaults" if cluster_config == {} else "LOCAL_CLUSTER_CONFIG",
+            # driver process (client, scheduler, nannies) CPU between the first and last record, per wall second
+            "driver_cpu_share_of_a_core": (c1 - c0) / (w1 - w0) if w1 > w0 else None,
             "load_average_before": load_before, "load_average_after": os.getloadavg()[0],
             "controllers_reused": int(reused.fillna(False).astype(bool).sum()) if reused is not None else None,
             "build_time_sum_s": float(df["metrics.build_time_s"].sum()) if "metrics.build_time_s" in df else None,
@@ -88,6 +105,8 @@ def main(argv=None) -> int:
     ap.add_argument("--controllers", default="nmpc,eic")
     ap.add_argument("--nmpc-horizon", type=int, default=20)
     ap.add_argument("--probe-cases", type=int, default=200)
+    ap.add_argument("--dask-defaults", action=argparse.BooleanOptionalAction, default=True,
+                    help="also run with dask's default cluster settings (the previous engine)")
     args = ap.parse_args(argv)
 
     controllers = tuple(args.controllers.split(","))
@@ -101,10 +120,12 @@ def main(argv=None) -> int:
         print(f"repeat {rep}: {r['workers']} worker(s), cache {r['solver_cache']}: {r['cases_wall_s']:.1f} s for "
               f"{r['cases']} cases (start-up {r['startup_s']:.1f} s), case median {r['case_wall_median_s']:.2f} s, "
               f"case cpu sum {r['case_cpu_sum_s']:.1f} s, cpu/wall {r['cpu_over_wall']:.2f}, cores obtained "
-              f"{r['cores_obtained']:.2f}, overhead {100 * r['overhead_share']:.1f} %, reused "
+              f"{r['cores_obtained']:.2f}, overhead {100 * r['overhead_share']:.1f} %, driver "
+              f"{100 * (r['driver_cpu_share_of_a_core'] or 0):.1f} % of a core, {r['cluster_config']}, reused "
               f"{r['controllers_reused']}, load {r['load_average_before']:.1f} -> {r['load_average_after']:.1f}",
               flush=True)
 
+    defaults = {1: [], 2: []}  # dask's own cluster settings (profiler at 10 ms, ...): the previous engine
     for rep in range(args.repeats):
         r = _run(closed_loop_case, cases, 1, preload=pre, cache=False)
         old.append(r)
@@ -113,6 +134,10 @@ def main(argv=None) -> int:
             r = _run(closed_loop_case, cases, w, preload=pre, cache=True)
             runs[w].append(r)
             show(rep, r)
+            if args.dask_defaults:
+                r = _run(closed_loop_case, cases, w, preload=pre, cache=True, cluster_config={})
+                defaults[w].append(r)
+                show(rep, r)
     reuse = [a["cases_wall_s"] / b["cases_wall_s"] for a, b in zip(old, runs[1])]
     reuse_cpu = [a["case_cpu_sum_s"] / b["case_cpu_sum_s"] for a, b in zip(old, runs[1])]
     speedups = [a["cases_wall_s"] / b["cases_wall_s"] for a, b in zip(runs[1], runs[2])]
@@ -136,6 +161,12 @@ def main(argv=None) -> int:
         # (the critical path in CPU seconds; what the wall speed-up would be with a free core per worker)
         "speedup_cpu_time": [a["case_cpu_sum_s"] / b["case_cpu_max_per_worker_s"] for a, b in zip(runs[1], runs[2])],
         "solver_reuse_wall_ratio": reuse, "solver_reuse_cpu_ratio": reuse_cpu,
+        # the same with dask's default cluster settings, and the 2-worker case CPU of defaults over lean
+        "speedup_2_over_1_dask_defaults": [a["cases_wall_s"] / b["cases_wall_s"]
+                                           for a, b in zip(defaults[1], defaults[2])],
+        "case_cpu_defaults_over_lean": {w: [a["case_cpu_sum_s"] / b["case_cpu_sum_s"]
+                                            for a, b in zip(defaults[w], runs[w])] for w in (1, 2)},
+        "runs_dask_defaults": defaults,
         "goal_speedup": 1.8,
         "overhead_share_1_worker": [r["overhead_share"] for r in runs[1]],
         "overhead_share_2_workers": [r["overhead_share"] for r in runs[2]],
@@ -155,6 +186,11 @@ def main(argv=None) -> int:
     print(f"CPU-time speed-up (1-worker case CPU / busiest of 2 workers' case CPU): "
           f"{', '.join(f'{x:.2f}' for x in cpu_speedups)}; per obtained core: "
           f"{', '.join(f'{x:.2f}' for x in out['speedup_per_obtained_core'])}")
+    if args.dask_defaults:
+        print(f"dask defaults: speed-up {', '.join(f'{x:.2f}' for x in out['speedup_2_over_1_dask_defaults'])}; "
+              f"case CPU defaults / lean: 1 worker "
+              f"{', '.join(f'{x:.3f}' for x in out['case_cpu_defaults_over_lean'][1])}, 2 workers "
+              f"{', '.join(f'{x:.3f}' for x in out['case_cpu_defaults_over_lean'][2])}")
     print(f"speed-up 2 over 1 worker: {', '.join(f'{s:.2f}' for s in speedups)} (goal >= 1.8); overhead "
           f"1 worker {pct(runs[1])} %, 2 workers {pct(runs[2])} % (goal <= 5 %); wrote {RESULTS / 'campaign.json'}")
     return 0

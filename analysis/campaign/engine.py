@@ -33,6 +33,7 @@ Expensive set-up a worker can reuse (built solvers) goes in the worker's own cac
 from __future__ import annotations
 
 import contextlib
+import functools
 import importlib.metadata
 import itertools
 import logging
@@ -54,13 +55,22 @@ from singletrack.analysis.campaign.summary import SummaryWriter
 from singletrack.errors import ConfigError
 
 __all__ = ["CaseOutput", "CampaignResult", "execute", "connect", "run_campaign", "fn_name",
-           "DEFAULT_WINDOW_PER_THREAD", "DEFAULT_CONNECT_TIMEOUT_S"]
+           "DEFAULT_WINDOW_PER_THREAD", "DEFAULT_CONNECT_TIMEOUT_S", "LOCAL_CLUSTER_CONFIG"]
 
 #: Cases in flight per worker thread: one running, one or two queued on its worker, so a worker
 #: never waits on the driver between cases, and a kill of the driver loses at most this many.
 DEFAULT_WINDOW_PER_THREAD = 3
 #: Seconds to wait for an external scheduler before `ConfigError`.
 DEFAULT_CONNECT_TIMEOUT_S = 10.0
+#: dask settings of the local cluster (an external one keeps its own).  Dask's defaults sample every
+#: worker's stacks every 10 ms for the dashboard's profile (a thread in the worker process that takes
+#: the GIL: its CPU is the case's), poll each worker's memory every 100 ms from its nanny and the
+#: system every 0.5 s (both in the driver's process); idle, measured: ~4 % of a core per worker and
+#: 4-6 % in the driver, on the 2 cores the workers use.  A campaign reads none of it; the memory
+#: monitor that restarts a worker past its memory limit stays on, once a second.
+LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False,
+                        "distributed.worker.memory.monitor-interval": "1s",
+                        "distributed.admin.system-monitor.interval": "2s"}
 
 _log = logging.getLogger(__name__)
 
@@ -86,7 +96,9 @@ def fn_name(fn: Callable) -> str:
     return f"{getattr(fn, '__module__', '?')}:{getattr(fn, '__qualname__', repr(fn))}"
 
 
+@functools.lru_cache(maxsize=1)
 def _version() -> str:
+    # importlib.metadata scans the installed distributions: ~1 ms per call, once per worker is enough
     try:
         return importlib.metadata.version("singletrack")
     except importlib.metadata.PackageNotFoundError:
@@ -144,8 +156,11 @@ class _Preload(WorkerPlugin):
 
 @contextlib.contextmanager
 def connect(workers: int | None = None, scheduler: str | None = None, *,
-            timeout_s: float = DEFAULT_CONNECT_TIMEOUT_S) -> Iterator:
+            timeout_s: float = DEFAULT_CONNECT_TIMEOUT_S, cluster_config: dict | None = None) -> Iterator:
     """A `distributed.Client`: on a new `LocalCluster` of ``workers`` single-thread processes, or on ``scheduler``.
+
+    ``cluster_config``: dask settings of the local cluster (default `LOCAL_CLUSTER_CONFIG`; ``{}``
+    keeps dask's defaults).
 
     Raises
     ------
@@ -169,7 +184,8 @@ def connect(workers: int | None = None, scheduler: str | None = None, *,
         return
     n = integer("workers", workers if workers is not None else (os.cpu_count() or 1), minimum=1)
     # dashboard_address ":0": the scheduler's HTTP routes on a free port (8787 may be another cluster's)
-    with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
+    config = LOCAL_CLUSTER_CONFIG if cluster_config is None else dict(cluster_config)
+    with dask.config.set({**config, "distributed.scheduler.allowed-failures": 1}):
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
                                silence_logs=logging.ERROR)
     try:
@@ -217,7 +233,8 @@ def run_campaign(fn: Callable, cases: Sequence[Case], out: str | Path, *, worker
                  connect_timeout_s: float = DEFAULT_CONNECT_TIMEOUT_S, summary_interval_s: float = 0.5,
                  extra_summary: dict | None = None, preload: tuple[str, ...] = (),
                  worker_plugins: Sequence[WorkerPlugin] = (),
-                 on_record: Callable[[Record], None] | None = None) -> CampaignResult:
+                 on_record: Callable[[Record], None] | None = None,
+                 cluster_config: dict | None = None) -> CampaignResult:
     """Run ``fn`` on every case on dask and store one record per case in ``out/records.sqlite``.
 
     Parameters
@@ -253,6 +270,8 @@ def run_campaign(fn: Callable, cases: Sequence[Case], out: str | Path, *, worker
         `singletrack.analysis.campaign.solvers.SolverCachePlugin`: the per-worker solver cache.
     on_record : callable, optional
         Called with each committed record (on the driver).
+    cluster_config : dict, optional
+        dask settings of the local cluster (`connect`; default `LOCAL_CLUSTER_CONFIG`).
 
     Returns
     -------
@@ -304,7 +323,7 @@ def run_campaign(fn: Callable, cases: Sequence[Case], out: str | Path, *, worker
         ran = 0
         t_first: list[float] = []  # first submission of this run
         t_last = [0.0]  # latest committed record
-        with connect(workers, scheduler, timeout_s=connect_timeout_s) as client:
+        with connect(workers, scheduler, timeout_s=connect_timeout_s, cluster_config=cluster_config) as client:
             if preload:
                 client.register_plugin(_Preload(tuple(preload)))
             for plugin in worker_plugins:
