@@ -74,6 +74,8 @@ def test_sweep_values():
     ["--kind", "topp", "--parameter", "mu", "--values", "1", "-N", "20"],
     ["--kind", "ocp", "--parameter", "corridor", "--values", "1", "--grid", "20"],
     ["--kind", "topp", "--parameter", "mu", "--values", "1,x"],
+    ["--kind", "ocp", "--parameter", "friction_scale", "--values", "1,0"],  # a friction scale <= 0
+    ["--kind", "ocp", "--parameter", "h_b", "--values", "0.6,-0.6"],        # a negative CoG height
 ])
 def test_sweep_cli_refuses_bad_combinations(argv, tmp_path, capsys):
     try:

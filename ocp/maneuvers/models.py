@@ -122,6 +122,13 @@ def maneuver_params(options: ManeuverOptions | None = None):
     (2.61)-(2.62), so both laws' peak force-to-load ratios (`law_peaks`) scale by ``c`` at the same
     peak slips (the shape the ``road`` tire set scales, `singletrack.models.tires.sets`).
 
+    Dimensional analysis checks the hook: ``m``, the inertias, ``C_d``, ``F_z_nominal`` and
+    the friction scale all times 3 leave the lane change's optimum unchanged (to the last bit at
+    N = 20, tests/test_campaign_sweep_doa.py); ``g``, the force gains and ``F_z_nominal`` times 4
+    with ``steer_rate_max`` and ``v_min`` times 2 halved the eight's lap time to 2.6e-6 (15.014536 s
+    to 7.507288 s at N = 40; not exact because the slips' regularization speed ``v_eps`` = 0.5 m/s
+    does not scale).
+
     Raises
     ------
     ConfigError
