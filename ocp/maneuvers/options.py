@@ -103,6 +103,14 @@ class ManeuverOptions:
         CSV of x, y waypoints (m) of a closed path (`singletrack.ocp.paths.WaypointCurve`: a
         C^4 periodic quintic spline), the curve of the maneuver ``"path-file-laptime"``
         (`singletrack.ocp.maneuvers.laps.PATH_FILE_LAP`); None for the catalogue's curves.
+    parameters : tuple of (str, float) pairs
+        Overrides of the motorcycle's parameters, applied after ``tire_set``
+        (`singletrack.ocp.maneuvers.models.maneuver_params`): a Table 2.1 or
+        Sec. 2.6.1 parameter by name, in SI units (e.g. ``(("h_b", 0.7),)``),
+        or ``"friction_scale"``, a factor on the tire laws' force gains (the
+        peak force-to-load ratios scale by it, the peak slips are kept).  An
+        unknown name or a non-physical value is a `ConfigError` when the
+        model is built, before any solve.
     """
 
     N: int = 40
@@ -131,6 +139,7 @@ class ManeuverOptions:
     load_loop_margin: float = 0.25
     slip_regularization: float = 0.0
     path_file: str | None = None
+    parameters: tuple = ()
 
     def __post_init__(self) -> None:
         integer("ManeuverOptions.N", self.N, minimum=4)
