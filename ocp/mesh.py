@@ -16,7 +16,7 @@ import numpy as np
 from singletrack._validate import integer, positive
 from singletrack.errors import ConfigError
 
-__all__ = ["FRACTION_SUM_TOL", "mesh_fractions", "mesh_nodes", "refine_fractions", "refined_mesh"]
+__all__ = ["FRACTION_SUM_TOL", "mesh_fractions", "mesh_nodes", "refine_fractions", "refined_mesh", "set_mesh"]
 
 #: |sum(fractions) - 1| accepted: 1e-9 admits fractions written with ~10 significant digits (or summed
 #: in floating point over N <= 1e6 intervals, error ~N * 1.1e-16) and rejects any real mistake; the
@@ -112,3 +112,14 @@ def refined_mesh(result, tol: float, *, order: int = 5, max_split: int = 8) -> n
     t = np.asarray(result.t, dtype=float)
     return refine_fractions(np.diff(t) / (t[-1] - t[0]), v.interval_deviation, tol, order=order,
                             max_split=max_split)
+
+
+def set_mesh(ocp, fractions) -> None:
+    """Give ``ocp`` (an `OCP` of ``N`` intervals) the mesh ``fractions`` (validated by `mesh_fractions`).
+
+    For OCPs built by a factory with a uniform mesh (e.g.
+    `singletrack.ocp.maneuvers.build_maneuver` at ``N = len(fractions)``);
+    any solver already built for ``ocp`` is dropped.
+    """
+    ocp.fractions = mesh_fractions(fractions, ocp.N)
+    ocp._changed()

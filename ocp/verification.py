@@ -48,12 +48,13 @@ the call and returns their lines; ``OCPResult.warnings`` keeps the first
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from singletrack._native import captured_stderr
 from singletrack._validate import positive
+from singletrack.errors import ConfigError
 
 __all__ = ["VerifyOptions", "CHATTER_RATIO", "CHATTER_FLOOR", "chattering", "captured_stderr", "check_result"]
 
@@ -121,7 +122,7 @@ def chattering(u: np.ndarray, names, u_scale=None) -> dict:
     return out
 
 
-def check_result(result, model, u_scale, options: VerifyOptions) -> dict:
+def check_result(result, model, u_scale, options: VerifyOptions, interval_scale=None) -> dict:
     """The fields `OCP.solve` sets after a successful solve (``verified``, ``verification``, ``chattering``, ...).
 
     Parameters
@@ -131,14 +132,32 @@ def check_result(result, model, u_scale, options: VerifyOptions) -> dict:
         The OCP's model.
     u_scale : numpy.ndarray, shape (n_u,)
     options : VerifyOptions
+    interval_scale : array_like, shape (n_x,), optional
+        Per-state divisors of the returned ``verification.interval_deviation``
+        in place of ``result.x_scale`` (``inf`` leaves a state out), e.g. the
+        refinement tolerances of `singletrack.ocp.maneuvers.run_maneuver`, so
+        that ``interval_deviation <= 1`` says "this interval is within its
+        tolerances" from the same one re-simulation.  ``verified`` and
+        ``max_state_deviation`` are unchanged (in units of ``result.x_scale``).
     """
     reasons = []
+    target = result
+    if interval_scale is not None:
+        sc = np.asarray(interval_scale, dtype=float).reshape(-1)
+        if sc.size != len(result.state_names) or not np.all(sc > 0):
+            raise ConfigError(f"check_result: interval_scale has {sc.size} entries (all > 0 required); "
+                              f"accepted: {len(result.state_names)} positive divisors")
+        target = replace(result, x_scale=sc)
     with captured_stderr() as lines:
         try:
-            v = result.verify(model, resolution=options.resolution)
+            v = target.verify(model, resolution=options.resolution)
         except RuntimeError as exc:  # pragma: no cover - verify catches the integrator's own failures
             v = None
             reasons.append(f"re-simulation raised: {str(exc).strip().splitlines()[-1]}")
+    if v is not None and interval_scale is not None:  # the scaled maximum in result.x_scale's units again
+        own = np.ones(sc.size) if result.x_scale is None else np.asarray(result.x_scale, dtype=float)
+        dev = np.array([v.max_state_deviation_by_name[n] for n in result.state_names])
+        v = replace(v, max_state_deviation=float(np.max(dev / own)) if dev.size else 0.0)
     chat = chattering(result.u, result.control_names, u_scale)
     if v is not None:
         if not np.isfinite(v.max_state_deviation):
