@@ -53,7 +53,16 @@ CASES = {
     "chain2": ("kinematic", {}, (2, 1)),  # N/2 -> N
     "chain-adaptive": ("kinematic", ADAPTIVE, (4, 2, 1)),
     "topp-chain": ("topp", {}, (4, 2, 1)),
+    # MUMPS with the AMD ordering (Ipopt's mumps_pivot_order = 0; default 7, MUMPS' choice): 10 iterations at
+    # N = 200 took 1.63 s CPU against 2.38-2.79 s with the default, the same iterates (cost equal to 4e-12)
+    "kin-amd": ("kinematic", {"mumps_pivot_order": 0}, (1,)),
+    "chain-amd": ("kinematic", {"mumps_pivot_order": 0}, (4, 2, 1)),
+    # the chain with an interior-point warm start on the finer meshes (their start is the coarser optimum,
+    # primal only): a small barrier parameter and small bound pushes keep it, instead of Ipopt's mu_init = 0.1
+    "chain-warm": ("kinematic", {"mumps_pivot_order": 0}, (4, 2, 1)),
 }
+#: Ipopt options of the finer meshes of a chain, per case (the first mesh uses the case's own options)
+WARM = {"chain-warm": {"mu_init": 1e-4, "bound_push": 1e-8, "bound_frac": 1e-8}}
 WATCH = ("import resource, subprocess, sys, json\n"
          "try:\n"
          "    r = subprocess.run(sys.argv[2:], timeout=float(sys.argv[1]), capture_output=True, text=True)\n"
@@ -64,6 +73,11 @@ WATCH = ("import resource, subprocess, sys, json\n"
          "                  'maxrss_mb': resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024}))\n")
 
 
+def _ocp_objects(d) -> set:
+    """The OCP's shared objects in the compile cache (the cache is shared with other processes: count ours only)."""
+    return {f for f in os.listdir(d) if f.startswith("ocp_")} if d.exists() else set()
+
+
 def case(name: str, N: int, max_iter: int) -> dict:
     """One case in this process (see the module docstring)."""
     from dataclasses import replace
@@ -72,15 +86,16 @@ def case(name: str, N: int, max_iter: int) -> dict:
     from singletrack.ocp.maneuvers import ManeuverOptions, build_maneuver
 
     guess_kind, ipopt, chain = CASES[name]
-    cache_before = set(os.listdir(cache_dir())) if cache_dir().exists() else set()
+    cache_before = _ocp_objects(cache_dir())
     t0, c0 = time.perf_counter(), time.process_time()
     opts = ManeuverOptions(N=N, guess=guess_kind)
     guess, steps = None, []
     for div in chain:
         n = N // div
         ocp, _, g0 = build_maneuver("agile-eight-laptime", replace(opts, N=n))
-        res = ocp.solve("ipopt", {"max_iter": max_iter, **ipopt}, g0 if guess is None else guess, compile=True,
-                        verify=False)
+        extra = WARM.get(name, {}) if guess is not None else {}
+        res = ocp.solve("ipopt", {"max_iter": max_iter, **ipopt, **extra}, g0 if guess is None else guess,
+                        compile=True, verify=False)
         steps.append(dict(N=n, status=res.status.name, iterations=int(res.iterations), lap_time_s=float(res.cost),
                           solve_wall_s=res.solve_time_s, solve_cpu_s=float(res.stats.get("t_proc_solve", 0.0)),
                           hess_cpu_s=res.stats.get("t_proc_nlp_hess_l"), jac_cpu_s=res.stats.get("t_proc_nlp_jac_g")))
@@ -88,7 +103,7 @@ def case(name: str, N: int, max_iter: int) -> dict:
             break
         guess = res
     total, cpu = time.perf_counter() - t0, time.process_time() - c0
-    cache_after = set(os.listdir(cache_dir())) if cache_dir().exists() else set()
+    cache_after = _ocp_objects(cache_dir())
     last = steps[-1]
     return dict(case=name, N=N, guess=guess_kind, ipopt=ipopt, chain=[s["N"] for s in steps], steps=steps,
                 status=last["status"], lap_time_s=last["lap_time_s"], final_N=last["N"],

@@ -25,7 +25,7 @@ to trust.
 
 Usage::
 
-    python bench/ocp_peers.py [--N 40 ...]
+    python bench/ocp_peers.py [--N 40 ...] [--solver ipopt|fatrop] [--compile]
 
 writes bench/results/ocp_peers.json.
 """
@@ -43,26 +43,30 @@ import numpy as np
 OUT = Path(__file__).resolve().parent / "results" / "ocp_peers.json"
 
 
-def singletrack_case(N: int) -> dict:
+#: ``--method``: the transcription of both tools (Radau-3 collocation, or multiple shooting with one RK4 step)
+TRANSCRIPTIONS = {"radau": "radau", "ms": "multiple-shooting"}
+
+
+def singletrack_case(N: int, solver: str = "ipopt", compile: bool = False, method: str = "radau") -> dict:
     from singletrack.ocp.maneuvers import ManeuverOptions, build_lane_change
 
     t0, c0 = time.perf_counter(), time.process_time()
-    ocp, md, guess = build_lane_change(ManeuverOptions(N=N))
-    res = ocp.solve("ipopt", {"max_iter": 3000}, initial_guess=guess, verify=False)
-    return {"tool": "singletrack", "N": N, "wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0,
-            "iterations": res.iterations, "status": res.status.value,
+    ocp, md, guess = build_lane_change(ManeuverOptions(N=N, transcription=TRANSCRIPTIONS[method]))
+    res = ocp.solve(solver, {"max_iter": 3000}, initial_guess=guess, verify=False, compile=compile)
+    return {"tool": "singletrack", "solver": solver, "compile": compile, "method": method, "N": N, "wall_s": time.perf_counter() - t0,
+            "cpu_s": time.process_time() - c0, "iterations": res.iterations, "status": res.status.value,
             "entry_speed_m_s": float(res.state("v_rx")[0]), "T_s": res.t_final}
 
 
-def rockit_case(N: int) -> dict:
+def rockit_case(N: int, solver: str = "ipopt", method: str = "radau") -> dict:
     import casadi as ca
-    from rockit import DirectCollocation, FreeTime, Ocp
+    from rockit import DirectCollocation, FreeTime, MultipleShooting, Ocp
 
     from singletrack.ocp.maneuvers import ManeuverOptions, build_lane_change
     from singletrack.ocp.views import cb
 
     t0, c0 = time.perf_counter(), time.process_time()
-    so, md, guess = build_lane_change(ManeuverOptions(N=N))
+    so, md, guess = build_lane_change(ManeuverOptions(N=N, transcription=TRANSCRIPTIONS[method]))
     ocp = Ocp(T=FreeTime(float(guess.t_final)))
     Xs = [ocp.state(scale=float(sc)) for sc in so.x_scale]  # one variable each: rockit's set_initial wants them
     Us = [ocp.control(scale=float(sc)) for sc in so.u_scale]
@@ -98,9 +102,21 @@ def rockit_case(N: int) -> dict:
             if math.isfinite(c.upper[r]):
                 ocp.subject_to(e[r] / c.scale[r] <= c.upper[r] / c.scale[r])
     ocp.add_objective(-ocp.at_t0(X[md.x.index("v_rx")]) / 10.0)
-    ocp.method(DirectCollocation(N=N, degree=3, scheme="radau"))
-    ocp.solver("ipopt", {"print_time": False, "expand": True,
-                         "ipopt": {"print_level": 0, "sb": "yes", "max_iter": 3000}})
+    from rockit.sampling_method import UniformGrid
+
+    # FATROP needs the stage structure: T as a per-interval variable (localize_T), structure detected by CasADi
+    # (with DirectCollocation it reports "constraint depending on a state of the previous interval": use "ms")
+    grid = {"grid": UniformGrid(localize_T=True)} if solver == "fatrop" else {}
+    if method == "ms":
+        ocp.method(MultipleShooting(N=N, M=1, intg="rk", **grid))
+    else:
+        ocp.method(DirectCollocation(N=N, degree=3, scheme="radau", **grid))
+    if solver == "fatrop":
+        ocp.solver("fatrop", {"print_time": False, "expand": True, "structure_detection": "auto",
+                              "fatrop": {"print_level": 0, "max_iter": 3000}})
+    else:
+        ocp.solver("ipopt", {"print_time": False, "expand": True,
+                             "ipopt": {"print_level": 0, "sb": "yes", "max_iter": 3000}})
     # the guess as functions of time (rockit 0.6.7's matrix form fails in DirectCollocation: `kron` undefined)
     tg = (guess.t - guess.t[0]).tolist()
     ug = guess.u if guess.u.shape[0] == len(tg) else np.vstack([guess.u, guess.u[-1:]])
@@ -114,18 +130,26 @@ def rockit_case(N: int) -> dict:
         T = float(sol.value(ocp.T))
         it = int(sol.stats.get("iter_count", -1))
     except RuntimeError as exc:
-        status, v, T, it = f"failed: {str(exc).strip().splitlines()[-1]}", math.nan, math.nan, -1
-    return {"tool": "rockit", "N": N, "wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0,
+        status, v, T, it = f"failed: {str(exc).strip()[:1500]}", math.nan, math.nan, -1
+    return {"tool": "rockit", "solver": solver, "method": method, "N": N, "wall_s": time.perf_counter() - t0,
+            "cpu_s": time.process_time() - c0,
             "iterations": it, "status": status, "entry_speed_m_s": v, "T_s": T}
 
 
 def main(argv=None) -> list:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--N", type=int, nargs="+", default=[40])
+    ap.add_argument("--solver", choices=("ipopt", "fatrop"), default="ipopt",
+                    help="rockit's solver (FATROP: CasADi's structure detection, T per interval); singletrack runs "
+                         "its own best, Ipopt on the stage builder")
+    ap.add_argument("--compile", action="store_true", help="singletrack's stage derivatives compiled to C")
+    ap.add_argument("--method", choices=sorted(TRANSCRIPTIONS), default="radau",
+                    help="transcription of both: Radau-3 collocation or multiple shooting (RK4, one step)")
     args = ap.parse_args(argv)
     rows = []
     for N in args.N:
-        for fn in (singletrack_case, rockit_case):
+        for fn in (lambda n: singletrack_case(n, "ipopt", args.compile, args.method),
+                   lambda n: rockit_case(n, args.solver, args.method)):
             row = fn(N)
             rows.append(row)
             print(json.dumps(row), flush=True)

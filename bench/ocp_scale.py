@@ -28,7 +28,7 @@ to compare, and the ratios are taken between cases of one run.
 
 Usage::
 
-    python bench/ocp_scale.py [--cap S] [--max-iter K] [--openblas1] CASE:N[:SOLVER] ...
+    python bench/ocp_scale.py [--cap S] [--max-iter K] [--openblas1] [--ipopt KEY=VALUE ...] CASE:N[:SOLVER] ...
     python bench/ocp_scale.py expanded:50 stages:50 stages:50:fatrop stages-c:100
 
 writes bench/results/ocp_scale.json after every case.
@@ -54,7 +54,12 @@ WATCH = ("import resource, subprocess, sys, json\n"
          "                  'maxrss_mb': resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024}))\n")
 
 
-def case(kind: str, N: int, solver: str, max_iter: int) -> dict:
+def _ocp_objects(d) -> set:
+    """The OCP's shared objects in the compile cache (the cache is shared with other processes: count ours only)."""
+    return {f for f in os.listdir(d) if f.startswith("ocp_")} if d.exists() else set()
+
+
+def case(kind: str, N: int, solver: str, max_iter: int, ipopt: dict | None = None) -> dict:
     """One build + solve in this process; returns the measurements."""
 
     from singletrack.codegen import cache_dir
@@ -63,9 +68,9 @@ def case(kind: str, N: int, solver: str, max_iter: int) -> dict:
     t0 = time.perf_counter()
     c0 = time.process_time()
     ocp, _, guess = build_maneuver("agile-eight-laptime", ManeuverOptions(N=N))
-    cache_before = set(os.listdir(cache_dir())) if cache_dir().exists() else set()
+    cache_before = _ocp_objects(cache_dir())
     builder = "expanded" if kind == "expanded" else "stages"
-    opts = {"max_iter": max_iter}
+    opts = {"max_iter": max_iter, **(ipopt or {})}
     if kind == "stages-t":
         from singletrack.ocp import stage_derivatives
 
@@ -74,10 +79,10 @@ def case(kind: str, N: int, solver: str, max_iter: int) -> dict:
     res = ocp.solve(solver, opts, guess, builder=builder, compile=kind == "stages-c", verify=False)
     total = time.perf_counter() - t0
     cpu_total = time.process_time() - c0
-    cache_after = set(os.listdir(cache_dir())) if cache_dir().exists() else set()
+    cache_after = _ocp_objects(cache_dir())
     it = max(int(res.iterations), 1)
     t_proc = float(res.stats.get("t_proc_solve", float("nan")))
-    return dict(case=kind, N=N, solver=solver, status=res.status.name, iterations=int(res.iterations),
+    return dict(case=kind, N=N, solver=solver, ipopt=ipopt or {}, status=res.status.name, iterations=int(res.iterations),
                 lap_time_s=float(res.cost), build_s=total - res.solve_time_s,
                 build_cpu_s=cpu_total - t_proc, solve_wall_s=res.solve_time_s, solve_cpu_s=t_proc,
                 cpu_per_iter_s=t_proc / it, wall_per_iter_s=res.solve_time_s / it,
@@ -90,8 +95,18 @@ def case(kind: str, N: int, solver: str, max_iter: int) -> dict:
                 constraint_violation=res.constraint_violation)
 
 
+def _number(text: str):
+    """``text`` as an int, else a float, else itself (an Ipopt option value from the command line)."""
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
 def main(argv: list[str]) -> None:
-    cap, max_iter, specs = 900.0, 3000, []
+    cap, max_iter, specs, ipopt = 900.0, 3000, [], {}
     i = 0
     while i < len(argv):
         if argv[i] == "--cap":
@@ -100,6 +115,10 @@ def main(argv: list[str]) -> None:
             os.environ["OPENBLAS_NUM_THREADS"], i = "1", i + 1
         elif argv[i] == "--max-iter":
             max_iter, i = int(argv[i + 1]), i + 2
+        elif argv[i] == "--ipopt":  # KEY=VALUE, an Ipopt option (an int or float when it parses as one)
+            k, v = argv[i + 1].split("=", 1)
+            ipopt[k] = _number(v)
+            i += 2
         else:
             specs.append(argv[i])
             i += 1
@@ -107,7 +126,7 @@ def main(argv: list[str]) -> None:
     for spec in specs or ["expanded:50", "stages:50", "stages:100", "stages:200"]:
         parts = spec.split(":")
         kind, N, solver = parts[0], int(parts[1]), parts[2] if len(parts) > 2 else "ipopt"
-        child = [sys.executable, __file__, "--child", kind, str(N), solver, str(max_iter)]
+        child = [sys.executable, __file__, "--child", kind, str(N), solver, str(max_iter), json.dumps(ipopt)]
         t0 = time.perf_counter()
         w = subprocess.run([sys.executable, "-c", WATCH, str(cap), *child], capture_output=True, text=True)
         wall = time.perf_counter() - t0
@@ -129,6 +148,7 @@ def main(argv: list[str]) -> None:
 if __name__ == "__main__":
     if len(sys.argv) > 1 and sys.argv[1] == "--child":
         kind, N, solver, max_iter = sys.argv[2], int(sys.argv[3]), sys.argv[4], int(sys.argv[5])
-        print(json.dumps(case(kind, N, solver, max_iter)), flush=True)
+        print(json.dumps(case(kind, N, solver, max_iter, json.loads(sys.argv[6]) if len(sys.argv) > 6 else None)),
+              flush=True)
     else:
         main(sys.argv[1:])
