@@ -28,7 +28,7 @@ to compare, and the ratios are taken between cases of one run.
 
 Usage::
 
-    python bench/ocp_scale.py [--cap S] [--max-iter K] [--openblas1] [--ipopt KEY=VALUE ...] CASE:N[:SOLVER] ...
+    python bench/ocp_scale.py [--cap S] [--max-iter K] [--openblas1] [--ipopt KEY=VALUE ...] [--out FILE] CASE:N[:SOLVER] ...
     python bench/ocp_scale.py expanded:50 stages:50 stages:50:fatrop stages-c:100
 
 writes bench/results/ocp_scale.json after every case.
@@ -106,7 +106,7 @@ def _number(text: str):
 
 
 def main(argv: list[str]) -> None:
-    cap, max_iter, specs, ipopt = 900.0, 3000, [], {}
+    cap, max_iter, specs, ipopt, out = 900.0, 3000, [], {}, OUT
     i = 0
     while i < len(argv):
         if argv[i] == "--cap":
@@ -115,6 +115,8 @@ def main(argv: list[str]) -> None:
             os.environ["OPENBLAS_NUM_THREADS"], i = "1", i + 1
         elif argv[i] == "--max-iter":
             max_iter, i = int(argv[i + 1]), i + 2
+        elif argv[i] == "--out":  # another JSON file (appended to), for a second run beside a running one
+            out, i = Path(argv[i + 1]), i + 2
         elif argv[i] == "--ipopt":  # KEY=VALUE, an Ipopt option (an int or float when it parses as one)
             k, v = argv[i + 1].split("=", 1)
             ipopt[k] = _number(v)
@@ -122,7 +124,7 @@ def main(argv: list[str]) -> None:
         else:
             specs.append(argv[i])
             i += 1
-    rows = json.loads(OUT.read_text()) if OUT.exists() else []
+    rows = json.loads(out.read_text()) if out.exists() else []
     for spec in specs or ["expanded:50", "stages:50", "stages:100", "stages:200"]:
         parts = spec.split(":")
         kind, N, solver = parts[0], int(parts[1]), parts[2] if len(parts) > 2 else "ipopt"
@@ -140,8 +142,8 @@ def main(argv: list[str]) -> None:
         if lines:
             row.update(json.loads(lines[-1]))
         rows.append(row)
-        OUT.parent.mkdir(exist_ok=True)
-        OUT.write_text(json.dumps(rows, indent=1))
+        out.parent.mkdir(exist_ok=True)
+        out.write_text(json.dumps(rows, indent=1))
         print(json.dumps(row), flush=True)
 
 
