@@ -118,7 +118,7 @@ def run_maneuver(name: str, *, initial_guess: InitialGuess | OCPResult | None = 
         fractions = refine_fractions(ocp.fractions, res.verification.interval_deviation, 1.0,
                                      order=_scheme_order(opts))
         entry["split_intervals"] = int(np.sum(res.verification.interval_deviation > 1.0))
-        if fractions.size > opts.max_N:
+        if fractions.size > opts.max_N or fractions.size == N:  # == N: an error exactly at its tolerance
             break
         N = int(fractions.size)
         ocp, _, _ = build_maneuver(name, replace(opts, N=N))
