@@ -79,9 +79,11 @@ class ManeuverOptions:
         (`topp_guess`).
     refine : bool
         Mesh refinement: after a successful solve, `OCPResult.verify`
-        re-simulates the controls; while the position deviation exceeds
-        ``position_tol`` or the roll deviation ``roll_tol_deg``, N is doubled
-        (up to ``max_N``) and the OCP re-solved from the coarser solution.
+        re-simulates the controls (once per mesh); the intervals whose local
+        position deviation exceeds ``position_tol`` or whose roll deviation
+        exceeds ``roll_tol_deg`` are split (`singletrack.ocp.mesh.refine_fractions`,
+        up to ``max_N`` intervals in all), the others kept, and the OCP is
+        re-solved from the coarser solution.
     max_N : int
         Largest mesh of the refinement.
     position_tol : float
