@@ -30,28 +30,33 @@ def main() -> None:
     ap.add_argument("--ocp", type=float, nargs=3, default=None, metavar=("CORRIDOR", "PHI_MAX_DEG", "SLIP_MARGIN"),
                     help="track the lap OCP solved with these tightened bounds (default: the optimum's 1.5 55 0.9)")
     ap.add_argument("--corridor", type=float, default=None, help="soft bound |e_n| <= this in the NMPC, m")
+    ap.add_argument("--lap", default="agile-eight-laptime", choices=("agile-eight-laptime", "eight-laptime"),
+                    help="the lap OCP to track: (2.67) or (2.66)")
     a = ap.parse_args()
     from singletrack.analysis.compare.cases import ACTUATOR_LIMITS
     from singletrack.analysis.lap_tracking import optimal_lap, plot_lap_tracking, run_lap_tracking
 
     c0 = time.process_time()
+    stem = "agile_eight" if a.lap == "agile-eight-laptime" else "eight"
     if a.ocp is None:
-        ref = optimal_lap(cache=ROOT / "results" / "agile_eight_ocp_N40.npz")
+        ref = optimal_lap(a.lap, cache=ROOT / "results" / f"{stem}_ocp_N40.npz")
     else:
         w, phi, sm = a.ocp
-        ref = optimal_lap(cache=ROOT / "results" / f"agile_eight_ocp_N40_w{w:g}_phi{phi:g}_sm{sm:g}.npz",
+        ref = optimal_lap(a.lap, cache=ROOT / "results" / f"{stem}_ocp_N40_w{w:g}_phi{phi:g}_sm{sm:g}.npz",
                           corridor=w, phi_max_deg=phi, slip_margin=sm)
     c1 = time.process_time()
     run = run_lap_tracking(ref, noise=not a.no_noise, plant_tire="coupled_smooth" if a.smooth_plant else "coupled",
                            filtered=not a.no_filter, seed=a.seed,
-                           corridor=a.corridor, load_margin=a.load_margin, actuator_limits=ACTUATOR_LIMITS if a.limits else None)
+                           corridor=a.corridor, load_margin=a.load_margin, curve=a.lap,
+                           actuator_limits=ACTUATOR_LIMITS if a.limits else None)
     c2 = time.process_time()
     tag = "".join(s for s, on in (("_nonoise", a.no_noise), ("_smooth", a.smooth_plant), ("_nofilter", a.no_filter),
                                   ("_limits", a.limits)) if on) \
         + (f"_margin{a.load_margin:g}" if a.load_margin is not None else "") \
         + (f"_corridor{a.corridor:g}" if a.corridor is not None else "") \
         + ("_ocp{:g}_{:g}_{:g}".format(*a.ocp) if a.ocp else "") + (f"_seed{a.seed}" if a.seed else "")
-    fig = plot_lap_tracking(run, ROOT / "results" / f"lap_tracking{tag}.png")
+    tag = ("" if a.lap == "agile-eight-laptime" else "_eight") + tag
+    fig = plot_lap_tracking(run, ROOT / "results" / f"lap_tracking{tag}.png", curve=a.lap)
     m = {k: v for k, v in run.metrics.items() if not k.startswith("_")}
     m.update(seed=a.seed, reference_cpu_s=c1 - c0, closed_loop_cpu_s=c2 - c1, figure=str(fig), options=vars(a),
              note="CPU times on a 2-core machine shared with other jobs")
