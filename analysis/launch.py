@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from singletrack.analysis.lap_tracking import LapRun, lap_metrics, optimal_lap, run_lap_tracking
+from singletrack.analysis.lap_tracking import LapRun, optimal_lap, run_lap_tracking
 from singletrack.mpc.launch import LaunchLapReference, lap_time_at_tau
 from singletrack.ocp.maneuvers.launch import LaunchOptions, authority_crossing_speed, build_launch, steering_authority
 from singletrack.ocp.maneuvers.models import lap_motorcycle
@@ -73,23 +73,23 @@ def run_launch(reference: LaunchLapReference, *, t_final: float | None = None, s
     T = 1.1 * reference.period if t_final is None else float(t_final)
     run = run_lap_tracking(reference, noise=noise, t_final=T, seed=seed, actuator_limits=actuator_limits,
                            curve="eight-laptime", **kwargs)
-    run.metrics.update(launch_metrics(run.dataset, reference))
+    run.metrics.update(launch_metrics(run.dataset, reference, T))
     return run
 
 
-def launch_metrics(ds, reference: LaunchLapReference) -> dict:
-    """The launch's own numbers: when the speed passes the authority crossing, the launch time, fall or not."""
+def launch_metrics(ds, reference: LaunchLapReference, t_final: float) -> dict:
+    """The launch's own numbers: when the speed passes the authority crossing, the launch time, and
+    ``fell`` (the run stopped by the comparison's roll limit before ``t_final``, s)."""
     params = lap_motorcycle(ManeuverOptions()).info.params
     t = ds["time"].values
     v = ds["v_rx"].values
     vc = authority_crossing_speed(params)
     i = np.flatnonzero(v >= vc)
-    lm = lap_metrics(ds, reference, "eight-laptime")
     return {"authority_crossing_speed_m_s": vc, "crossing_time_s": float(t[i[0]]) if i.size else None,
             "launch_ocp_time_s": reference.launch_time, "standing_lap_ocp_s": reference.period,
             "flying_lap_ocp_s": reference.lap.period, "speed_at_end_m_s": float(v[-1]),
             "max_roll_deg_first_2s": float(np.degrees(np.max(np.abs(ds["phi_b"].values[t <= 2.0])))),
-            "fell": bool(np.degrees(np.max(np.abs(ds["phi_b"].values))) >= 80.0 or t[-1] < lm["t_end_s"] - 1e-9)}
+            "fell": bool(t[-1] < float(t_final) - 0.01)}
 
 
 def plot_launch(run: LapRun, path: Path | str, t_max: float | None = None) -> Path:
