@@ -89,7 +89,22 @@ def launch_metrics(ds, reference: LaunchLapReference, t_final: float) -> dict:
             "launch_ocp_time_s": reference.launch_time, "standing_lap_ocp_s": reference.period,
             "flying_lap_ocp_s": reference.lap.period, "speed_at_end_m_s": float(v[-1]),
             "max_roll_deg_first_2s": float(np.degrees(np.max(np.abs(ds["phi_b"].values[t <= 2.0])))),
-            "fell": bool(t[-1] < float(t_final) - 0.01)}
+            "fell": bool(t[-1] < float(t_final) - 0.01), **_lift_after_start(ds)}
+
+
+def _lift_after_start(ds, t_start: float = 0.5) -> dict:
+    """The first wheel lift (a normal load < 0) after ``t_start`` (s): time, which wheel, where (X, Y), speed."""
+    t = ds["time"].values
+    low = np.minimum(ds["F_fz"].values, ds["F_rz"].values)
+    i = np.flatnonzero((t > t_start) & (low < 0))
+    if not i.size:
+        return {"lift_after_start_time_s": None}
+    k = int(i[0])
+    return {"lift_after_start_time_s": float(t[k]),
+            "lift_after_start_wheel": "front" if ds["F_fz"].values[k] < 0 else "rear",
+            "lift_after_start_XY_m": [float(ds["X"].values[k]), float(ds["Y"].values[k])],
+            "lift_after_start_speed_m_s": float(ds["v_rx"].values[k]),
+            "end_XY_m": [float(ds["X"].values[-1]), float(ds["Y"].values[-1])]}
 
 
 def plot_launch(run: LapRun, path: Path | str, t_max: float | None = None) -> Path:

@@ -14,12 +14,14 @@ DESCRIPTION = ("Runs every controller on the same plant, noise, start and actuat
                "overlay figures and comparison.json.")
 #: `singletrack.analysis.compare.COMPARE_SCENARIOS` and `CONTROLLERS` (copied: --help imports no numerics).
 SCENARIOS = ("eight-tracking", "eight-path", "agile-eight")
+#: `singletrack.analysis.compare.optimal.OPTIMAL_SCENARIOS` (issue 19: the lap-tracking NMPC on OCP references).
+OPTIMAL_SCENARIOS = ("agile-eight-optimal", "eight-optimal", "eight-path-launch")
 CONTROLLERS = ("nmpc", "eic", "velocity-field")
 
 
 def add_arguments(parser):
     """The options of ``singletrack compare``; returns ``parser``."""
-    parser.add_argument("--scenario", default="all", choices=(*SCENARIOS, "all"),
+    parser.add_argument("--scenario", default="all", choices=(*SCENARIOS, *OPTIMAL_SCENARIOS, "all"),
                         help="scenario, or all three (default: %(default)s; with --quick: eight-tracking)")
     parser.add_argument("--quick", action="store_true",
                         help="demo size: one scenario, one lap (49.7 s) per nominal run, 4 robustness cases "
@@ -71,6 +73,10 @@ def run(args) -> int:
                       max_run_wall_s=args.max_run_wall if args.max_run_wall is not None else options.max_run_wall_s)
     data = run_compare(args.scenario, out, quick=args.quick, seed=args.seed, controllers=tuple(args.controllers),
                        robustness=not args.no_robustness, options=options, workers=args.workers)
+    if args.scenario in OPTIMAL_SCENARIOS:
+        print((out / "report.md").read_text().splitlines()[2])
+        print(f"wrote {out}/report.md and comparison.json in {time.perf_counter() - t0:.0f} s")
+        return 0
     for line in summary_lines(data, args.controllers):
         print(line)
     print(f"wrote {out}/report.md and comparison.json in {time.perf_counter() - t0:.0f} s")

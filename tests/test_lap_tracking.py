@@ -104,3 +104,19 @@ def test_follows_the_ocp_lap_for_one_second():
         # ~10 m/s) and 1 deg (twice the OCP refinement's 0.5 deg re-simulation criterion)
         assert max(dX, dY) < 0.05, (k, dX, dY)
         assert np.degrees(dphi) < 1.0, (k, np.degrees(dphi))
+
+
+def test_compare_registers_the_ocp_scenarios_with_the_issue_keys():
+    # the names scripts rely on (issue 19, What 4), in the analysis registry and the CLI's copy of it
+    from singletrack.analysis.compare.optimal import OPTIMAL_SCENARIOS, optimal_entry
+    from singletrack.cli.compare import OPTIMAL_SCENARIOS as CLI_NAMES
+
+    assert OPTIMAL_SCENARIOS == CLI_NAMES == ("agile-eight-optimal", "eight-optimal", "eight-path-launch")
+    e = optimal_entry({"lap_time_s": None, "wheel_lift": np.bool_(True), "ocp_lap_time_s": 7.996,
+                       "_distance": np.zeros(3), "t_end_s": 2.0})
+    assert e["lap_time_s"] is None and e["wheel_lift"] is True and e["ocp_lap_time_s"] == 7.996
+    assert "_distance" not in e and e["t_end_s"] == 2.0
+    with pytest.raises(ConfigError, match="scenario"):
+        from singletrack.analysis.compare.optimal import run_optimal_scenario
+
+        run_optimal_scenario("agile-eight", "/nonexistent")

@@ -226,9 +226,12 @@ def run_compare(scenario: str = "all", out: str | os.PathLike = "results/compare
     """
     # the report sits above the study (it draws a ScenarioComparison): imported here, not at the top
     from singletrack.analysis.campaign.report import compare_report
+    from singletrack.analysis.compare.optimal import OPTIMAL_SCENARIOS, run_optimal_scenario
     from singletrack.analysis.compare_report import write_scenario_report, write_summary_report
     from singletrack.analysis.io import save_json
 
+    if scenario in OPTIMAL_SCENARIOS:  # one controller with an OCP reference (issue 19)
+        return run_optimal_scenario(scenario, out, seed=int(seed))
     if scenario != "all" and scenario not in COMPARE_SCENARIOS:
         raise ConfigError(f"scenario {scenario!r}; accepted: {', '.join(COMPARE_SCENARIOS)} or 'all'")
     controllers = tuple(controllers)
