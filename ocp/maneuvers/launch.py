@@ -19,8 +19,8 @@ augmented motorcycle ``+ tau, + nu`` of `singletrack.ocp.maneuvers.models`):
 "The path speed" of the issue is therefore the optimal lap's speed at the junction: the launch ends
 *on* the minimum-time lap of (2.66) (`run_maneuver("eight-laptime")`), so a tracking controller
 follows one continuous reference, the launch and then the flying laps.  ``tau_join`` is a
-parameter; `launch_to_lap` solves for a few and keeps the one that loses the least time against the
-flying lap (``T - t_lap(tau_join)``).
+parameter, not optimized: `singletrack.analysis.launch` uses 10 (the crossing of the "8", where the lap
+passes upright); the full-state join at 5 stopped at local infeasibility (docs/reproduction.md).
 
 The model at 0.1 m/s
 --------------------
