@@ -69,5 +69,5 @@ def test_missing_cvxpy_names_the_extra(monkeypatch):
 
     problem, _ = build_problem("eight", "point-mass", None, 50)
     monkeypatch.setitem(sys.modules, "cvxpy", None)  # import cvxpy now raises ImportError, as on a base install
-    with pytest.raises(ConfigError, match=r"TOPP method 'socp' needs 'cvxpy'.*pip install 'singletrack\[convex\]'"):
+    with pytest.raises(ConfigError, match=r"TOPP method='socp' \(CLI: --method socp\) needs 'cvxpy'.*pip install 'singletrack\[convex\]'"):
         solve_topp(problem, "socp")
