@@ -148,7 +148,7 @@ class NMPCOptions:
     mode : {"nlp", "rti"}
     solver : {"ipopt", "fatrop"}
         NLP solver of mode "nlp".
-    qpsol : {"hpipm", "osqp", "qrqp", "qpoases", "proxqp", "qpoases-condensed"}
+    qpsol : {"hpipm", "osqp", "qrqp", "qpoases", "proxqp", "qpoases-condensed", "daqp-condensed"}
         QP solver of mode "rti" (a `casadi.conic` plugin).  "hpipm" solves the QP in OCP form (the
         previous control lifted into the state, `singletrack.mpc.nmpc.riccati`) with HPIPM's Riccati
         interior point; the others the QP over the original variables (OSQP warm-started with the
@@ -213,7 +213,7 @@ class NMPCOptions:
     dt: float = 0.05
     mode: Literal["nlp", "rti"] = "rti"
     solver: Literal["ipopt", "fatrop"] = "ipopt"
-    qpsol: Literal["hpipm", "osqp", "qrqp", "qpoases", "proxqp", "qpoases-condensed"] = "osqp"
+    qpsol: Literal["hpipm", "osqp", "qrqp", "qpoases", "proxqp", "qpoases-condensed", "daqp-condensed"] = "osqp"
     max_iter: int = 200
     substeps: int = 4
     load_constraints: bool = False
@@ -237,7 +237,8 @@ class NMPCOptions:
         positive("NMPCOptions.dt", self.dt, unit="s")
         one_of("NMPCOptions.mode", self.mode, ("nlp", "rti"))
         one_of("NMPCOptions.solver", self.solver, ("ipopt", "fatrop"))
-        one_of("NMPCOptions.qpsol", self.qpsol, ("hpipm", "osqp", "qrqp", "qpoases", "proxqp", "qpoases-condensed"))
+        one_of("NMPCOptions.qpsol", self.qpsol, ("hpipm", "osqp", "qrqp", "qpoases", "proxqp", "qpoases-condensed",
+                                                 "daqp-condensed"))
         one_of("NMPCOptions.hessian", self.hessian, ("auto", "exact", "limited-memory", "gauss-newton"))
         if self.hessian == "gauss-newton" and self.mode != "rti":
             raise ConfigError("NMPCOptions.hessian = 'gauss-newton' needs mode = 'rti'; "
@@ -255,7 +256,8 @@ class NMPCOptions:
         if not isinstance(self.codegen, bool):
             raise ConfigError(f"NMPCOptions.codegen = {self.codegen!r}; accepted: True, False")
         nonnegative("NMPCOptions.max_cpu_time", self.max_cpu_time, unit="s")
-        if self.qpsol in ("hpipm", "qpoases-condensed") and self.mode == "rti" and self.qp_data != "structured":
+        if (self.qpsol in ("hpipm", "qpoases-condensed", "daqp-condensed") and self.mode == "rti"
+                and self.qp_data != "structured"):
             raise ConfigError(f"NMPCOptions.qpsol = {self.qpsol!r} with qp_data = {self.qp_data!r}; accepted: "
                               "qp_data = 'structured' (the QP in OCP form is built from the stage blocks)")
         integer("NMPCOptions.threads", self.threads, minimum=1)

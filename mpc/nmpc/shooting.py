@@ -144,8 +144,8 @@ class MultipleShootingProblem:
         self.n_stage_p = int(n_stage_p)
         if not (isinstance(threads, int) and threads >= 1):
             raise ConfigError(f"MultipleShootingProblem.threads = {threads!r}; accepted: an integer >= 1")
-        if qpsol == "qpoases-condensed" and mode == "rti" and qp_data != "structured":
-            raise ConfigError("MultipleShootingProblem: qpsol = 'qpoases-condensed' needs qp_data = 'structured'; "
+        if qpsol in ("qpoases-condensed", "daqp-condensed") and mode == "rti" and qp_data != "structured":
+            raise ConfigError(f"MultipleShootingProblem: qpsol = {qpsol!r} needs qp_data = 'structured'; "
                               f"got qp_data = {qp_data!r}")
         if threads > 1 and qpsol == "hpipm":
             raise ConfigError("MultipleShootingProblem: threads > 1 with qpsol = 'hpipm'; accepted: threads = 1 "
@@ -207,6 +207,7 @@ class MultipleShootingProblem:
         self._qp_duals, self._warm_duals = None, False
         self.lifted = None  # the QP in OCP form (qpsol 'hpipm')
         self.condensed = None  # the QP condensed onto the inputs (qpsol 'qpoases-condensed')
+        self.dense = None  # the condensed QP from one compiled function, DAQP (qpsol 'daqp-condensed')
         if mode == "rti":
             if qpsol == "hpipm":
                 if not structured:
@@ -252,6 +253,12 @@ class MultipleShootingProblem:
                 qopts = {"print_iter": False, "print_header": False, "error_on_fail": False}
             if self.lifted is not None:
                 self.qp = self.lifted.solver
+            elif qpsol == "daqp-condensed":  # self.qp: OSQP on the sparse QP (for rti_step(qp=), backups)
+                self.dense = self._dense_qp(stage_jacobian or self._ad_stage(step, xs, us, self._ps), stage_pc,
+                                            xs, us, W, Pm, R, regularization, stage_rows, codegen)
+                self.qp = ca.conic("nmpc_qp", "osqp", {"h": Hs, "a": Asp},
+                                   {"osqp": {"verbose": False, "eps_abs": qp_tolerance, "eps_rel": qp_tolerance,
+                                             "polish": True, "max_iter": 4000, "rho": 1.0}, "error_on_fail": False})
             elif qpsol == "qpoases-condensed":  # self.qp: the sparse qpOASES on the same QP (for rti_step(qp=))
                 from singletrack.mpc.nmpc.condensing import CondensedQP
                 self.condensed = CondensedQP(self, stage_rows)
@@ -322,6 +329,23 @@ class MultipleShootingProblem:
         Wm, Pmx, blocks = self._stage_blocks(stage_jacobian, stage_pc, xs, us)
         return LiftedQP(self, Wm, Pmx, blocks, W, Pm, R, regularization, stage_rows, hpipm_options)
 
+    def _dense_qp(self, stage_jacobian, stage_pc, xs, us, W, Pm, R, regularization, stage_rows, codegen):
+        """The condensed QP from one (compiled) function, DAQP (`singletrack.mpc.nmpc.dense_qp`)."""
+        from singletrack.mpc.nmpc.dense_qp import DenseCondensedQP, condensed_qp_function
+        self._check_stage_jacobian(stage_jacobian)
+        Wm, Pmx, blocks = self._stage_blocks(stage_jacobian, stage_pc, xs, us)
+        Jr = ca.jacobian(R, W)
+        H = 2 * ca.mtimes(Jr.T, Jr) + 2 * regularization * ca.SX.eye(self.nw)
+        cost = ca.Function("ms_cost", [W, Pm], [H, 2 * ca.mtimes(Jr.T, R), ca.sumsqr(R)], {"cse": True})
+        fn, layout = condensed_qp_function(self, Wm, Pmx, blocks, cost, stage_rows)
+        self.dense_codegen = False
+        if codegen:
+            from singletrack.codegen import compile_function
+            compiled = compile_function(fn)
+            if compiled is not None:
+                fn, self.dense_codegen = compiled, True
+        return DenseCondensedQP(fn, layout, self.nw)
+
     def _check_stage_jacobian(self, stage_jacobian) -> None:
         nx, nu = self.nx, self.nu
         if (stage_jacobian.n_in() != 2 + len(self._ps) or stage_jacobian.n_out() != 3
@@ -374,6 +398,8 @@ class MultipleShootingProblem:
         self._qp_duals = None
         if self.condensed is not None:
             self.condensed.reset()
+        if self.dense is not None:
+            self.dense.reset()
 
     def rti_step(self, w: np.ndarray, p: np.ndarray, qp: ca.Function | None = None) -> tuple[np.ndarray | None, dict]:
         """One Gauss-Newton SQP step from ``w`` (full step).
@@ -398,6 +424,9 @@ class MultipleShootingProblem:
             QP data evaluation and of the QP solve (``qp_data_time``, ``qp_time``, ``qp_data_cpu``,
             ``qp_cpu``; s).
         """
+        if self.dense is not None and qp is None:  # the condensed QP from one function, DAQP
+            from singletrack.mpc.nmpc.dense_qp import rti_step_dense
+            return rti_step_dense(self, w, p)
         t0, c0 = time.perf_counter(), time.process_time()
         lifted = self.lifted if qp is None else None
         if lifted is not None:  # HPIPM on the QP in OCP form; the step of the original variables is d[lift]

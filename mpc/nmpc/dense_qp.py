@@ -1,0 +1,328 @@
+"""The RTI QP condensed inside ONE compiled CasADi function and solved by DAQP (issue 16, ``qpsol="daqp-condensed"``).
+
+`singletrack.mpc.nmpc.condensing` condenses the sparse QP in numpy after the QP data are computed
+(1.65 ms at N = 40).  Here the condensing is part of the QP-data function itself: from
+``(w, p)`` one `casadi.Function` (MX, the stage blocks of
+`MultipleShootingProblem._stage_blocks`, code-generated and compiled with
+`singletrack.codegen.compile_function`) returns the dense QP in the N nu input steps ``du``
+
+    min 1/2 du' Hc du + gc' du   s.t.  blower <= (du, Ac du) <= bupper
+
+(``Ac``: the path rows and the finite state bounds of nodes 1..N; the first N nu bounds are the
+input bounds, DAQP's simple bounds) and the affine map of the state steps ``d_S = MS du + mS``.
+
+The recursions (Frison's thesis §3.3 forward condensing; the Hessian by a backward recursion):
+the state steps ``dx_0 = x_meas - x_0``, ``dx_{k+1} = A_k dx_k + B_k du_k - c_k`` (``A_k = dF/dx``,
+``B_k = dF/du``, ``c_k`` the gap) give ``MS_0 = 0``, ``MS_{k+1} = A_k MS_k + B_k E_k`` and
+``m_{k+1} = A_k m_k - c_k``.  With the Gauss-Newton Hessian ``H`` stage-wise (node k's states couple
+only with themselves, ``Q_k``, and with the inputs of the same stage, ``S_k``; inputs among
+themselves arbitrarily, e.g. input rates), the lower block triangle of
+``Hc = MS'H_SS MS + MS'H_SI + H_IS MS + H_II`` is, row block j, columns 0..j,
+
+    L_j = B_j' W_{j+1}[:, :(j+1) nu] + [S_j' MS_j, 0] + H_II[j, :j+1],
+    W_N = Q_N MS_N,   W_k = Q_k MS_k + A_k' W_{k+1}[:, :k nu]
+
+(``W_k = sum_{i >= k} Phi(i, k)' Q_i MS_i`` restricted to the columns that row block k - 1 uses:
+half the flops of the full recursion; exact structural sparsity of ``A_k``, ``B_k``, ``MS_k`` in
+casadi's sparse products).  The gradient ``gc_j = B_j' z_{j+1} + h_{u_j}``,
+``z_k = h_{x_k} + A_k' z_{k+1}`` with ``h = H m + g``.  Without the stage-wise structure the
+Hessian is the plain product ``M'HM`` (same numbers, slower).
+
+DAQP (Arnström, Bemporad, Axehill 2022: a dual active-set method for the dense QP) is called
+directly through its Python workspace (`daqp.Model`: set up once, ``update`` with the new data
+per step, which keeps the previous working set as the hot start), not through `casadi.conic`.
+"""
+
+from __future__ import annotations
+
+import time
+
+import casadi as ca
+import numpy as np
+
+from singletrack.errors import ConfigError
+
+__all__ = ["DenseCondensedQP", "condensed_qp_function"]
+
+#: DAQP's exit flags that are a solution (1 optimal, 2 soft-optimal: soft rows violated), daqp docs.
+DAQP_SOLVED = (1, 2)
+#: DAQP's "infinity": bounds beyond it are dropped (the python wrapper passes +-inf through as is).
+DAQP_INF = 1e30
+
+
+def _stagewise(Hs: ca.Sparsity, nx: int, nu: int, N: int) -> bool:
+    """True if node k's states couple in ``H`` only with themselves and the inputs of stage k."""
+    ns = nx + nu
+    rows, cols = np.asarray(Hs.get_triplet()[0]), np.asarray(Hs.get_triplet()[1])
+    st_r, st_c = rows % ns < nx, cols % ns < nx
+    st_r |= rows >= N * ns
+    st_c |= cols >= N * ns
+    kr, kc = np.minimum(rows // ns, N), np.minimum(cols // ns, N)
+    # a state row (col) may meet only entries of its own stage
+    bad = (st_r | st_c) & (kr != kc)
+    return not bool(np.any(bad))
+
+
+class _Products:
+    """``X @ Y`` or ``X' @ Y`` for an MX ``X`` of a small structurally sparse block and a dense
+    ``(rows, nv)`` MX ``Y``, through one SX function per sparsity (cached): straight-line code of
+    exactly the structural nonzeros' products."""
+
+    def __init__(self, nv: int) -> None:
+        self.nv, self._fns = nv, {}
+
+    def __call__(self, X: ca.MX, Y: ca.MX, transpose: bool = False) -> ca.MX:
+        sp = X.sparsity()
+        key = (sp.serialize(), Y.size1(), transpose)
+        if key not in self._fns:
+            xs, ys = ca.SX.sym("x", sp), ca.SX.sym("y", Y.size1(), self.nv)
+            self._fns[key] = ca.Function(f"cond_mul{len(self._fns)}", [xs, ys],
+                                         [ca.mtimes(xs.T if transpose else xs, ys)])
+        return self._fns[key](X, ca.densify(Y))
+
+
+def condensed_qp_function(problem, Wm, Pmx, blocks, cost: ca.Function, stage_rows) -> tuple[ca.Function, dict]:
+    """The MX function ``(w, p) -> (Hc, gc, Ac', blower, bupper, MS, mS, J)`` of the module docstring.
+
+    Parameters
+    ----------
+    problem : MultipleShootingProblem
+        Its dimensions, bounds (``lbw, ubw, lbg, ubg``) and ``stage_rows``.
+    Wm, Pmx : casadi.MX
+        The symbols ``w`` (nw,) and ``p`` of `MultipleShootingProblem._stage_blocks`.
+    blocks : tuple
+        ``(X, F, dF/dx, dF/du, gap, path rows)`` of `MultipleShootingProblem._stage_blocks`.
+    cost : casadi.Function
+        ``(w, p) -> (H, g, J)``: the Gauss-Newton Hessian (nw, nw), gradient (nw,) and cost.
+    stage_rows : list of int
+        Path rows per stage.
+
+    Returns
+    -------
+    fn : casadi.Function
+        Outputs, dense: ``Hc`` (nv, nv), ``gc`` (nv,), ``AcT`` (nv, nc) (the constraint matrix
+        transposed: its column-major buffer is the row-major ``Ac`` DAQP reads), ``blower``,
+        ``bupper`` (nv + nc,), ``MS`` (nv, (N+1) nx) (transposed likewise), ``mS`` ((N+1) nx,),
+        ``J`` (cost at ``w``).
+    layout : dict
+        ``nv``, ``nc``, ``stagewise`` (which Hessian formula), ``S``, ``I`` (state and input indices
+        in ``w``).
+    """
+    nx, nu, N = problem.nx, problem.nu, problem.N
+    ns, nv = nx + nu, N * nu
+    _X, _Fn, Fx, Fu, gap, pc_out = blocks
+    H, g, J = cost(Wm, Pmx)
+    S = np.concatenate([k * ns + np.arange(nx) for k in range(N)] + [N * ns + np.arange(nx)])
+    I = np.concatenate([k * ns + nx + np.arange(nu) for k in range(N)])
+    A = [Fx[:, k * nx:(k + 1) * nx] for k in range(N)]
+    B = [Fu[:, k * nu:(k + 1) * nu] for k in range(N)]
+    xs = [list(range(k * ns, k * ns + nx)) for k in range(N + 1)]
+    us = [list(range(k * ns + nx, (k + 1) * ns)) for k in range(N)]
+    x0 = Wm[:nx]
+    # forward: MS_k padded to (nx, nv) (zeros from column k nu on) and m_k; the products run as
+    # straight-line compiled code (`_Products`), faster than casadi's sparse kernel on these dense blocks
+    mul = _Products(nv)
+    MS, m = [ca.MX(nx, nv)], [Pmx[:nx] - x0]
+    for k in range(N):
+        Bk = ca.horzcat(ca.MX(nx, k * nu), B[k], ca.MX(nx, nv - (k + 1) * nu))
+        MS.append(mul(A[k], MS[k]) + Bk if k else ca.densify(Bk))
+        m.append(ca.mtimes(A[k], m[k]) - gap[:, k])
+    m_all = ca.MX(problem.nw, 1)
+    m_all[S] = ca.vertcat(*m)
+    h = ca.mtimes(H, m_all) + g  # gradient of the cost at d = m
+    stagewise = _stagewise(H.sparsity(), nx, nu, N)
+    Q = [H[xs[k], xs[k]] for k in range(N + 1)]
+    Sk = [H[xs[k], us[k]] for k in range(N)]
+    HII = H[I.tolist(), I.tolist()]
+    if stagewise:
+        MSp = MS
+        W = mul(Q[N], MSp[N])  # (nx, nv)
+        rows = [None] * N
+        for j in range(N - 1, -1, -1):
+            L = mul(B[j], W, True)  # (nu, nv); its columns 0..j are row block j's lower part
+            if j:
+                L = L + mul(Sk[j], MSp[j], True)
+            rows[j] = ca.horzcat(L[:, : (j + 1) * nu], ca.MX(nu, nv - (j + 1) * nu))
+            if j:
+                W = mul(Q[j], MSp[j]) + mul(A[j], W, True)
+        Lm = ca.vertcat(*rows) + ca.tril(HII)
+        Hc = ca.tril(Lm) + ca.tril(Lm, False).T
+    else:  # the plain product (any coupling of the nodes)
+        M = ca.MX(problem.nw, nv)
+        M[I.tolist(), :] = ca.MX.eye(nv)
+        M[S.tolist(), :] = ca.vertcat(*MS)
+        Hc = ca.mtimes(M.T, ca.mtimes(H, M))
+        Hc = 0.5 * (Hc + Hc.T)
+    # gradient: z_N = h_{x_N}, z_k = h_{x_k} + A_k' z_{k+1}; gc_j = B_j' z_{j+1} + h_{u_j}
+    z = h[xs[N]]
+    gc = [None] * N
+    for j in range(N - 1, -1, -1):
+        gc[j] = ca.mtimes(B[j].T, z) + h[us[j]]
+        z = h[xs[j]] + ca.mtimes(A[j].T, z)
+    # constraints: path rows of stage k (lbg - G - Cx m_k <= Cx MS_k du + Cu du_k <= ubg - G - Cx m_k)
+    arows, lo, up = [], [], []
+    r0 = nx
+    for k in range(N):
+        r0 += nx
+        if stage_rows[k]:
+            gk, Cx, Cu = pc_out[k]
+            rk = stage_rows[k]
+            row = ca.horzcat(ca.MX(rk, k * nu), Cu, ca.MX(rk, nv - (k + 1) * nu))
+            arows.append(mul(Cx, MS[k]) + row if k else row)
+            off = gk + ca.mtimes(Cx, m[k])
+            lo.append(problem.lbg[r0:r0 + rk] - off)
+            up.append(problem.ubg[r0:r0 + rk] - off)
+            r0 += rk
+    # finite state bounds of nodes 1..N: general rows MS_k[i]
+    lbw, ubw = problem.lbw, problem.ubw
+    for k in range(1, N + 1):
+        idx = [i for i in range(nx) if np.isfinite(lbw[xs[k][i]]) or np.isfinite(ubw[xs[k][i]])]
+        if not idx:
+            continue
+        arows.append(MS[k][idx, :])
+        wk = Wm[[xs[k][i] for i in idx]] + m[k][idx]
+        lo.append(lbw[[xs[k][i] for i in idx]] - wk)
+        up.append(ubw[[xs[k][i] for i in idx]] - wk)
+    Ac = ca.vertcat(*arows) if arows else ca.MX(0, nv)
+    nc = int(Ac.size1())
+    # the right-hand sides of the LDP transformation (DenseCondensedQP.solve): [gc, I, Ac']
+    rhs = ca.horzcat(ca.vertcat(*gc), ca.MX.eye(nv), Ac.T)
+    wI = Wm[I.tolist()]
+    blower = ca.vertcat(lbw[I] - wI, *lo)
+    bupper = ca.vertcat(ubw[I] - wI, *up)
+    MSf = ca.vertcat(*MS)
+    fn = ca.Function("nmpc_condensed_qp", [Wm, Pmx],
+                     [ca.densify(Hc), ca.densify(rhs), ca.densify(blower),
+                      ca.densify(bupper), ca.densify(MSf.T), ca.densify(ca.vertcat(*m)), J],
+                     ["w", "p"], ["Hc", "rhs", "blower", "bupper", "MST", "mS", "J"])
+    return fn, {"nv": nv, "nc": nc, "stagewise": stagewise, "S": S, "I": I}
+
+
+class DenseCondensedQP:
+    """The condensed RTI QP of a `MultipleShootingProblem` (one compiled function) solved by DAQP.
+
+    DAQP solves its QP through the least-distance problem of the Cholesky factor ``Hc = R'R``
+    (``y = R du``: ``min 1/2 |y|^2 + (R^-T gc)'y`` s.t. ``blower <= [R^-1; Ac R^-1] y <= bupper``).
+    Its own factorization and the products ``Ac R^-1`` run in plain loops (1.35 ms of DAQP's 1.44 ms
+    per hot-started call on the eight-tracking QPs, the iterations 0.09 ms); so the factor and the
+    triangular solve are LAPACK's (``dpotrf``, ``dtrtrs`` on all right-hand sides at once) and DAQP
+    gets the least-distance problem with ``H = I`` (its diagonal-Hessian path: no factorization).
+
+    Parameters
+    ----------
+    fn : casadi.Function
+        `condensed_qp_function`'s function (compiled or not).
+    layout : dict
+        Its layout (``nv``, ``nc``, ``S``, ``I``).
+    nw : int
+        Length of the sparse QP's variable ``d``.
+    settings : dict, optional
+        DAQP settings (`daqp.Model.settings`), e.g. ``primal_tol``.
+
+    Attributes
+    ----------
+    nv, nc : int
+        Variables (N nu) and general rows of the dense QP.
+    """
+
+    def __init__(self, fn: ca.Function, layout: dict, nw: int, settings: dict | None = None) -> None:
+        try:
+            import daqp
+        except ImportError as exc:  # a dependency (pyproject.toml); a broken install says so
+            raise ConfigError("qpsol = 'daqp-condensed' needs the daqp package; accepted: pip install daqp") from exc
+        from scipy.linalg import lapack
+        self._daqp, self._potrf, self._trtrs = daqp, lapack.dpotrf, lapack.dtrtrs
+        self.fn = fn
+        self.nv, self.nc, self.nw = layout["nv"], layout["nc"], nw
+        self.S, self.I = layout["S"], layout["I"]
+        self.stagewise = layout["stagewise"]
+        self.settings = dict(settings or {})
+        nv, nc, nS = self.nv, self.nc, self.S.size
+        # casadi's column-major outputs: rhs (nv, 1 + nv + nc) is the C-order array (1 + nv + nc, nv)
+        self.out = {"Hc": np.zeros((nv, nv)), "rhs": np.zeros((1 + nv + nc, nv)),
+                    "blower": np.zeros(nv + nc), "bupper": np.zeros(nv + nc), "MST": np.zeros((nS, nv)),
+                    "mS": np.zeros(nS), "J": np.zeros(1)}
+        self._eye = np.eye(nv)
+        self._buf, self._eval = fn.buffer()
+        for i, name in enumerate(fn.name_out()):
+            self._buf.set_res(i, memoryview(self.out[name].reshape(-1)))
+        self.reset()
+
+    def reset(self) -> None:
+        """A new DAQP workspace: forget the working set (a new run must not hot-start from another one)."""
+        self._model = None
+
+    def data(self, w: np.ndarray, p: np.ndarray) -> None:
+        """Evaluate the condensed QP at ``(w, p)`` into `out` (in place)."""
+        self._w = np.ascontiguousarray(w, dtype=float)
+        self._p = np.ascontiguousarray(p, dtype=float)
+        self._buf.set_arg(0, memoryview(self._w))
+        self._buf.set_arg(1, memoryview(self._p))
+        self._eval()
+
+    def solve(self) -> tuple[np.ndarray | None, dict]:
+        """Solve the dense QP of the last `data` call; returns the sparse QP's step ``d`` (nw,) and stats.
+
+        ``d`` is None when the Hessian is not positive definite or DAQP reports no solution (then
+        the workspace is reset: no hot start from it).
+        """
+        o = self.out
+        R, info = self._potrf(o["Hc"], lower=0, clean=1)  # Hc = R'R, R upper
+        if info != 0:
+            self.reset()
+            return None, {"return_status": f"dpotrf {info}", "success": False, "iter_count": -1}
+        # R' X = [gc, I, Ac']: X' = [R^-T gc; R^-1; Ac R^-1] (in place on the F-order view)
+        X, info = self._trtrs(R, o["rhs"].T, lower=0, trans=1, overwrite_b=1)
+        if info != 0:
+            self.reset()
+            return None, {"return_status": f"dtrtrs {info}", "success": False, "iter_count": -1}
+        Xt = X.T  # C-order (1 + nv + nc, nv)
+        ft, M = Xt[0], Xt[1:]
+        lo = np.maximum(o["blower"], -DAQP_INF)
+        up = np.minimum(o["bupper"], DAQP_INF)
+        if self._model is None:
+            self._model = self._daqp.Model()
+            self._model.settings = {**self._model.settings, **self.settings}
+            flag, _ = self._model.setup(self._eye, ft, M, up, lo)
+            if flag < 0:
+                self._model = None
+                return None, {"return_status": f"daqp setup {flag}", "success": False, "iter_count": -1}
+        else:
+            self._model.update(H=self._eye, f=ft, A=M, bupper=up, blower=lo)
+        y, _f, flag, info = self._model.solve()
+        du, _ = self._trtrs(R, y, lower=0, trans=0)
+        ok = flag in DAQP_SOLVED and bool(np.all(np.isfinite(du)))
+        st = {"return_status": f"daqp {flag}", "success": ok, "iter_count": int(info.get("iterations", -1))}
+        if not ok:
+            self.reset()
+            return None, st
+        return self.step(du), st
+
+    def step(self, du: np.ndarray) -> np.ndarray:
+        """The sparse QP's step ``d`` (nw,) from the dense solution ``du`` (nv,): ``d_S = MS du + mS``."""
+        d = np.empty(self.nw)
+        d[self.S] = self.out["MST"] @ du + self.out["mS"]  # MST's buffer is MS (nS, nv) in C order
+        d[self.I] = du
+        return d
+
+    def cost(self) -> float:
+        """The cost ``J`` at the last `data` call's ``w``."""
+        return float(self.out["J"][0])
+
+
+def rti_step_dense(problem, w: np.ndarray, p: np.ndarray) -> tuple[np.ndarray | None, dict]:
+    """`MultipleShootingProblem.rti_step` on the condensed QP (``problem.dense``); same returns."""
+    dq = problem.dense
+    t0, c0 = time.perf_counter(), time.process_time()
+    dq.data(w, p)
+    t1, c1 = time.perf_counter(), time.process_time()
+    try:
+        d, st = dq.solve()
+    except (RuntimeError, ValueError) as exc:  # a solver crash is a failed step
+        d, st = None, {"return_status": f"exception: {exc}", "success": False, "iter_count": -1}
+        dq.reset()
+    t2, c2 = time.perf_counter(), time.process_time()
+    ok = d is not None
+    info = {"status": st["return_status"], "success": ok, "cost": dq.cost(), "iterations": st["iter_count"],
+            "qp_data_time": t1 - t0, "qp_time": t2 - t1, "qp_data_cpu": c1 - c0, "qp_cpu": c2 - c1}
+    return (w + d if ok else None), info
