@@ -20,39 +20,17 @@ import casadi as ca
 import numpy as np
 import pytest
 import scipy.linalg
+from test_nmpc_builder import A3, B3, Q3, R3, _linear_model, _pendulum, _rk4_matrices
+from test_nmpc_condensing import AD, BD, N, _double_integrator
 
 from singletrack.errors import ConfigError
 from singletrack.models import motorcycle
 from singletrack.models.ch2_motorcycle import steady_turn
-from singletrack.models.core import Model
 from singletrack.mpc.nmpc import NMPC, MultipleShootingProblem, NMPCOptions, NMPCProblem, NMPCTracking
 from singletrack.ocp.paths import circle_trajectory
 
 AGREE_SMALL = 1e-12  # double integrator: cond(Hc) = 22, eps * cond ~ 5e-15; measured 7e-16
 AGREE = 1e-7  # motorcycle: eps * cond(Hc) up to ~1.8e-7 (cond <= 7.9e8); measured <= 1.2e-8
-DT, N = 0.1, 15
-AD = np.array([[1.0, DT], [0.0, 1.0]])
-BD = np.array([[0.5 * DT**2], [DT]])
-
-
-def _double_integrator(qpsol, umax=100.0, vmin=-10.0):
-    """Double integrator, cost sum |x_k|^2 + |0.1 u_k|^2 + 2 |u_k - u_{k-1}|^2 + |3 x_N|^2, a path row u + v."""
-    x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
-    step = ca.Function("F", [x, u], [ca.mtimes(ca.DM(AD), x) + ca.mtimes(ca.DM(BD), u)])
-
-    def residuals(X, U, q):
-        r = [X[k] for k in range(N)] + [0.1 * U[k] for k in range(N)] + [3.0 * X[N]]
-        r += [np.sqrt(2.0) * (U[k] - (q if k == 0 else U[k - 1])) for k in range(N)]
-        return ca.vertcat(*r)
-
-    def path(k, xk, uk):  # a general row on the stage's state and input
-        return (uk + xk[1], [-5.0], [5.0]) if k >= 1 else None
-
-    return MultipleShootingProblem(step, 2, 1, N, 1, residuals, path, lbu=[-umax], ubu=[umax],
-                                   lbx=[-10.0, vmin], ubx=[10.0, 10.0], mode="rti", qpsol=qpsol,
-                                   regularization=1e-3, qp_tolerance=1e-10)
-
-
 @pytest.mark.parametrize(("umax", "vmin"), [(100.0, -10.0), (0.6, -0.47)])  # free; input and state bounds active
 def test_dense_step_equals_the_sparse_qp(umax, vmin):
     """The condensed QP's step (DAQP) is the sparse QP's (qpOASES), with and without active bounds."""
@@ -62,7 +40,7 @@ def test_dense_step_equals_the_sparse_qp(umax, vmin):
     assert dn.dense is not None and dn.dense.stagewise
     w = np.zeros(ref.nw)
     w[:2] = p[:2] + 0.1  # node 0 off the measurement: the x_0 = x_meas row enters
-    w[5] = 0.2  # a gap on stage 1
+    w[5] = 0.2  # u_1 != 0: the gaps of stages 1, 2 are nonzero
     w_ref, st_ref = ref.rti_step(w, p)
     w_dn, st_dn = dn.rti_step(w, p)
     assert st_ref["success"] and st_dn["success"], (st_ref["status"], st_dn["status"])
@@ -97,30 +75,8 @@ def test_motorcycle_rti_steps_dense_equal_sparse_qp():
         w = w_a
 
 
-def _linear_model(A, B):
-    nx, nu = B.shape
-    x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
-    return Model.from_casadi("lin", x, u, ca.mtimes(ca.DM(A), x) + ca.mtimes(ca.DM(B), u),
-                             state_names=[f"x{i}" for i in range(nx)], control_names=[f"u{j}" for j in range(nu)])
-
-
-def _rk4_matrices(A, B, h, substeps):
-    """The RK4 map of ``xdot = A x + B u`` (u held) over h in ``substeps`` steps, in numpy."""
-    n = A.shape[0]
-    Ah = h / substeps * A
-    M = np.eye(n) + Ah + Ah @ Ah / 2 + Ah @ Ah @ Ah / 6 + Ah @ Ah @ Ah @ Ah / 24
-    G = h / substeps * (np.eye(n) + Ah / 2 + Ah @ Ah / 6 + Ah @ Ah @ Ah / 24) @ B
-    Ad, Bd = np.eye(n), np.zeros_like(B)
-    for _ in range(substeps):
-        Ad, Bd = M @ Ad, M @ Bd + G
-    return Ad, Bd
-
-
 def test_linear_model_first_move_equals_the_discrete_lqr():
     """Unconstrained LQ through DAQP on the condensed QP: the first move is -K x0 of scipy's DARE (1e-6)."""
-    A3 = np.array([[0.0, 1.0, 0.0], [2.0, -0.5, 1.0], [0.0, 0.0, -1.0]])  # unstable (eigenvalue ~ +1.19)
-    B3 = np.array([[0.0, 0.0], [1.0, 0.0], [0.3, 1.0]])
-    Q3, R3 = np.array([4.0, 1.0, 2.0]), np.array([0.5, 2.0])
     dt, sub = 0.1, 2
     Ad, Bd = _rk4_matrices(A3, B3, dt, sub)
     P = scipy.linalg.solve_discrete_are(Ad, Bd, np.diag(Q3 * dt), np.diag(R3 * dt))
@@ -136,13 +92,6 @@ def test_linear_model_first_move_equals_the_discrete_lqr():
     u, info = c.step(0.0, x0)
     assert info["success"], info["status"]
     np.testing.assert_allclose(u, -K @ x0, rtol=0, atol=1e-6)
-
-
-def _pendulum():
-    x, u, p = ca.SX.sym("x", 2), ca.SX.sym("u"), ca.SX.sym("p", 2)
-    xdot = ca.vertcat(x[1], -p[0] * ca.sin(x[0]) - p[1] * x[1] + u)
-    return Model.from_casadi("pendulum", x, u, xdot, p, state_names=["theta", "omega"], control_names=["torque"],
-                             parameter_names=["g_over_l", "damping"], p_default=[9.81, 0.1])
 
 
 @pytest.mark.parametrize("weight", [1.0, 1e4])  # the soft bound exceeded; nearly held
