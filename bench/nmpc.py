@@ -95,9 +95,9 @@ def run(name: str, options: NMPCOptions, t_final: float, cls=NMPCTracking) -> di
     solve = "rti_step" if options.mode == "rti" else "solve_nlp"
     timed_solve = _Timed(getattr(pb, solve), rec["step"], rec["step_cpu"])
 
-    def solve_and_record(w, p, *a):
+    def solve_and_record(w, p, *a, **k):
         rec["points"].append((w.copy(), p.copy()))
-        out = timed_solve(w, p, *a)
+        out = timed_solve(w, p, *a, **k)
         if "qp_data_time" in out[1]:  # the step's split as rti_step measures it (wall and CPU)
             for k in ("qp_data", "qp"):
                 rec[k].append(out[1][f"{k}_time"])
@@ -132,7 +132,7 @@ def run(name: str, options: NMPCOptions, t_final: float, cls=NMPCTracking) -> di
                for q, v in _stats(rec[k]).items()},
             **overhead, "rms_error_m": float(np.sqrt(np.mean(e**2))),
             "max_error_m": float(e.max()), "fallbacks": int(ds.info_failures.values[-1]),
-            "_problem": pb, "_points": rec["points"]}
+            "_problem": pb, "_points": rec["points"], "_ctrl": ctrl}
 
 
 def paired(problems: dict, points) -> dict:
@@ -230,6 +230,100 @@ def _line(name: str, r: dict) -> str:
             f"{r['termination']} at {r['t_final_s']:.2f} s  build {r['build_s']:.1f} s")
 
 
+def discretization_errors(ctrl, plant, points, substeps=(1, 2, 3, 4), fine: int = 64) -> dict:
+    """One interval's prediction error of RK4 with ``substeps`` against RK4 with ``fine`` substeps.
+
+    On the stages (x_k, u_k) of the recorded plans ``points``: the largest |F_s - F_fine| per state
+    for each s, beside the model error (the plant's model, its exact tires, at ``fine`` substeps,
+    against the prediction model's at ``fine``): the accuracy that the substeps buy, next to the
+    mismatch that the closed loop sees anyway.
+    """
+    import copy
+
+    def F(s, model=None):
+        c = copy.copy(ctrl)
+        c.options = replace(ctrl.options, substeps=s)
+        if model is not None:
+            c.prediction = model
+        return c._dynamics().map(ctrl.options.horizon, "serial")
+    pb = ctrl.problem
+    fine_pred, fine_plant = F(fine), F(fine, plant)
+    out = {"states": list(ctrl.prediction.state_names), "fine_substeps": fine}
+    errs = {s: [] for s in substeps}
+    model_err = []
+    for w, _p in points:
+        Xs, Us = pb.split(w)
+        X, U = Xs[:-1].T, Us.T
+        ref = np.array(fine_pred(X, U))
+        for s in substeps:
+            errs[s].append(np.max(np.abs(np.array(F(s)(X, U)) - ref), axis=1))
+        model_err.append(np.max(np.abs(np.array(fine_plant(X, U)) - ref), axis=1))
+    for s, v in errs.items():
+        out[f"rk4_{s}_max_error"] = np.max(v, axis=0).tolist()
+    out["model_error_max"] = np.max(model_err, axis=0).tolist()
+    return out
+
+
+def goal(args) -> None:
+    """The speed goal of issue 16: ``daqp-condensed`` (4 and fewer substeps) against the old path, one process.
+
+    ``--goal``: on eight-tracking the old path is ``rti_v1`` (the first `NMPCTracking`, from git) and the
+    current default ``rti_osqp``; on agile-eight (`NMPCPathFollowing`) the current OSQP path.  The
+    variants run alternately ``--repeats`` times; per repeat the CPU-median ratios of the RTI step
+    (``rti_step``: QP data + QP) against the old path.  Then a paired replay of the same points.
+    """
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from singletrack.mpc.nmpc import NMPCPathFollowing
+    path = args.scenario != "eight-tracking"
+    cls = NMPCPathFollowing if path else NMPCTracking
+    variants = {"rti_osqp": NMPCOptions(mode="rti", qpsol="osqp"),
+                "rti_daqp": NMPCOptions(mode="rti", qpsol="daqp-condensed")}
+    for ss in args.substeps:
+        variants[f"rti_daqp_ss{ss}"] = NMPCOptions(mode="rti", qpsol="daqp-condensed", substeps=ss)
+    classes = {n: cls for n in variants}
+    base = "rti_osqp"
+    if not path:
+        from nmpc_thin import old_module
+        variants = {"rti_v1": NMPCOptions(mode="rti", qpsol="osqp"), **variants}
+        classes["rti_v1"] = old_module(args.v1_commit).NMPCTracking
+        base = "rti_v1"
+    reps, last = [], {}
+    for rep in range(args.repeats):
+        runs = {n: run(args.scenario, o, args.rti_time, classes[n]) for n, o in variants.items()}
+        for n, r in runs.items():
+            print(f"repeat {rep} " + _line(n, r))
+        reps.append({n: {k: v for k, v in r.items() if not k.startswith("_")} for n, r in runs.items()})
+        for n in runs:
+            reps[-1][n][f"cpu_step_over_{base}"] = runs[n]["cpu_median_step_s"] / runs[base]["cpu_median_step_s"]
+        print(f"repeat {rep} cpu median step / {base}'s: " + ", ".join(
+            f"{n} {reps[-1][n][f'cpu_step_over_{base}']:.3f}" for n in runs))
+        last = runs
+    same = {n: last[n]["_problem"] for n in variants if n != "rti_v1"}
+    for pb in same.values():
+        if "rti_step" in pb.__dict__:
+            del pb.rti_step
+    points = last["rti_osqp"]["_points"]
+    pair = paired(same, points[:: max(1, len(points) // 100)])
+    for n, r in pair.items():
+        print(f"paired {n:17s} step cpu {1e3 * r['step_cpu_median_s']:7.3f} ms  qp_data cpu "
+              f"{1e3 * r['qp_data_cpu_median_s']:6.3f} ms  qp cpu {1e3 * r['qp_cpu_median_s']:6.3f} ms  "
+              f"max |plan - rti_osqp's| {r['max_plan_difference']:.1e}" + "".join(
+                  f"  {k.split('_over_this_')[1]} {v:.2f}x" for k, v in r.items() if "_over_this_" in k))
+    out = {"scenario": args.scenario, "base": base, "repeats": reps, "paired": pair,
+           "load_average": list(__import__("os").getloadavg()),
+           "machine": "2 cores shared with other jobs; process CPU time; OPENBLAS_NUM_THREADS="
+                      + str(__import__("os").environ.get("OPENBLAS_NUM_THREADS"))}
+    if not path:  # (the path follower's prediction has states the plant has not)
+        spec = scenarios.SCENARIOS[args.scenario]
+        out["discretization"] = discretization_errors(last["rti_osqp"]["_ctrl"], motorcycle(tire=spec.tire),
+                                                      points[:: max(1, len(points) // 20)])
+        for k, v in out["discretization"].items():
+            if k.endswith("error") or k.endswith("error_max"):
+                print(f"{k:22s} " + " ".join(f"{n}={e:.1e}" for n, e in zip(out["discretization"]["states"], v)))
+    print("load average", out["load_average"])
+    save_json(out, Path(__file__).resolve().parent / "results" / f"nmpc_goal_{args.scenario}.json")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="eight-tracking", choices=sorted(scenarios.SCENARIOS))
@@ -238,7 +332,12 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="only the OSQP and HPIPM RTI variants (no VM, monolithic, Ipopt)")
     ap.add_argument("--repeats", type=int, default=2, help="alternating v1 / current closed loops")
     ap.add_argument("--v1-commit", default="89e5a33", help="git commit of the first NMPCTracking")
+    ap.add_argument("--goal", action="store_true", help="only the speed goal's variants (old path, OSQP, DAQP)")
+    ap.add_argument("--substeps", type=int, nargs="*", default=[2], help="--goal: DAQP also with these RK4 substeps")
     args = ap.parse_args()
+    if args.goal:
+        goal(args)
+        return
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from nmpc_thin import old_module
     v1 = old_module(args.v1_commit).NMPCTracking
@@ -268,6 +367,7 @@ def main() -> None:
     for r in runs.values():
         r.pop("_points", None)
         r.pop("_problem", None)
+        r.pop("_ctrl", None)
     for pb in problems.values():  # the closed-loop timing wrapper off
         del pb.rti_step  # the instance attribute: the class method again
     same_layout = {n: pb for n, pb in problems.items() if n != "rti_v1"}

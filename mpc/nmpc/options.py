@@ -157,7 +157,11 @@ class NMPCOptions:
         "qpoases-condensed" eliminates the states (`singletrack.mpc.nmpc.condensing`: a dense QP in
         the N nu inputs, the state bounds as general rows) and solves it with qpOASES hot-started
         from the previous active set; same steps as the sparse QP's to ~1e-9 (needs
-        ``qp_data="structured"``).
+        ``qp_data="structured"``).  "daqp-condensed" condenses inside the compiled QP-data
+        function itself (`singletrack.mpc.nmpc.dense_qp`: no numpy condensing) and solves the dense
+        QP with DAQP hot-started (its least-distance form from LAPACK's Cholesky factor); same
+        steps as the sparse QP's to rounding (<= 1.2e-8 measured on eight-tracking QPs); backups
+        (``rti_step(qp=...)``) solve the sparse QP.
     max_iter : int
         Iteration cap of mode "nlp".
     substeps : int

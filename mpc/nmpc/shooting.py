@@ -6,6 +6,10 @@ bounds, and transcribes the horizon of N intervals stage-wise ordered ``x0, u0, 
 with the gap-closing constraints first in each stage.  The measured state and any further
 parameters (references, the previous control) are parameters of the problem.
 
+``qpsol="daqp-condensed"``: the QP condensed onto the inputs by the compiled QP-data function
+itself and solved by DAQP (`singletrack.mpc.nmpc.dense_qp`); ``rti_step`` then never builds the
+sparse QP (unless another ``qp`` is passed).
+
 Solvers (``mode``):
 
 * ``"rti"``: real-time iteration, one Gauss-Newton SQP step per sample: the QP
@@ -341,7 +345,9 @@ class MultipleShootingProblem:
         self.dense_codegen = False
         if codegen:
             from singletrack.codegen import compile_function
-            compiled = compile_function(fn)
+            # -O3 (portable; no -march): on this straight-line block code 15% less CPU than -O1 (4.42 ->
+            # 3.77 ms, -O2 3.90, -O3 -march=native 3.47; one run at load 17 on 2 cores, N = 40)
+            compiled = compile_function(fn, ("-O3",))
             if compiled is not None:
                 fn, self.dense_codegen = compiled, True
         return DenseCondensedQP(fn, layout, self.nw)
