@@ -31,6 +31,19 @@ Hessian is the plain product ``M'HM`` (same numbers, slower).
 DAQP (Arnström, Bemporad, Axehill 2022: a dual active-set method for the dense QP) is called
 directly through its Python workspace (`daqp.Model`: set up once, ``update`` with the new data
 per step, which keeps the previous working set as the hot start), not through `casadi.conic`.
+
+Measured (issue 16, eight-tracking, N = 40, nx 8, nu 3: nv 120, nc 158; process CPU, 2 cores
+shared with 5 other jobs at load 17-22, OPENBLAS_NUM_THREADS=1;
+``bench/nmpc.py --goal --rti-time 6 --repeats 2 --substeps 3``): the RTI step (QP data + QP) 3.61 and
+4.10 ms against the old path's (``rti_v1``) 5.44 and 6.25 ms in the same repeats: 0.66x; QP data
+with the condensing 2.68-3.02 ms (the sparse QP data 2.39-2.76 ms), DAQP with its least-distance
+form 0.87-1.07 ms (OSQP 2.65-3.27 ms); the closed loop the same (rms 0.0658 m, 0 fallbacks).  What
+it took: casadi's sparse product kernel on the dense (8, 120) blocks cost ~1.6 ms of condensing,
+the same products as straight-line code (`_Products`, padded to nv columns) ~0.6 ms, and -O3
+another 15% of the whole function; DAQP's own factorization of ``Hc`` and ``Ac R^-1`` was 1.35 of
+its 1.44 ms, its iterations (2 median, 37 max) 0.09 ms, hence LAPACK's factor and DAQP on the
+least-distance problem (0.34 ms for DAQP then).  The stage sensitivities (RK4, 4 substeps) remain
+~2.4 ms of the 3.6: that is why the step is 0.66x and not 0.5x.
 """
 
 from __future__ import annotations

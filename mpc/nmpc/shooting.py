@@ -73,6 +73,14 @@ re-setup; the numeric re-factorization with new P, A is inherent), without polis
 3.50-3.56 ms; exact steps (3e-10).  The QP-data function compiled with -O3 -march=native: 1.57 ms
 against 1.91 ms at -O1.  The step is QP data ~1.9 + QP ~2.0 + overhead ~0.45 ms; the QP data and
 overhead alone are ~60% of today's step, so no QP solver reaches the 0.5x goal.
+
+Issue 16's fourth session (``qpsol="daqp-condensed"``, `singletrack.mpc.nmpc.dense_qp`: the
+condensing inside the compiled QP-data function, DAQP on the least-distance form; ``bench/nmpc.py
+--goal``, process CPU, load 17-22 on 2 cores): the RTI step 0.66x the old path's (3.6-4.1 against
+5.4-6.3 ms), same closed loop.  Fewer RK4 substeps: 2 are unstable on eight-tracking (97 fallbacks
+in 100 steps; one interval's error in the roll rate 0.24 rad/s against 3.1e-4 with 4); 3 give the
+same closed loop (rms 0.0658 m, 0 fallbacks) at 0.59-0.62x, but a 30x larger one-interval error
+(9.4e-3 rad/s in the roll rate), so they are not "equal accuracy" and 4 stay the default.
 """
 
 from __future__ import annotations
