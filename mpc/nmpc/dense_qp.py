@@ -79,18 +79,20 @@ def _stagewise(Hs: ca.Sparsity, nx: int, nu: int, N: int) -> bool:
 class _Products:
     """``X @ Y`` or ``X' @ Y`` for an MX ``X`` of a small structurally sparse block and a dense
     ``(rows, nv)`` MX ``Y``, through one SX function per sparsity (cached): straight-line code of
-    exactly the structural nonzeros' products."""
+    exactly the structural nonzeros' products on one ``(rows, nu)`` column block, mapped over the
+    N blocks (code size independent of N: the whole horizon's straight-line code took gcc -O3 over
+    600 s on the path-following NMPC's larger blocks)."""
 
-    def __init__(self, nv: int) -> None:
-        self.nv, self._fns = nv, {}
+    def __init__(self, nv: int, nu: int) -> None:
+        self.nv, self.nu, self._fns = nv, nu, {}
 
     def __call__(self, X: ca.MX, Y: ca.MX, transpose: bool = False) -> ca.MX:
         sp = X.sparsity()
         key = (sp.serialize(), Y.size1(), transpose)
         if key not in self._fns:
-            xs, ys = ca.SX.sym("x", sp), ca.SX.sym("y", Y.size1(), self.nv)
-            self._fns[key] = ca.Function(f"cond_mul{len(self._fns)}", [xs, ys],
-                                         [ca.mtimes(xs.T if transpose else xs, ys)])
+            xs, ys = ca.SX.sym("x", sp), ca.SX.sym("y", Y.size1(), self.nu)
+            f = ca.Function(f"cond_mul{len(self._fns)}", [xs, ys], [ca.mtimes(xs.T if transpose else xs, ys)])
+            self._fns[key] = f.map(self.nv // self.nu, "serial")
         return self._fns[key](X, ca.densify(Y))
 
 
@@ -134,7 +136,7 @@ def condensed_qp_function(problem, Wm, Pmx, blocks, cost: ca.Function, stage_row
     x0 = Wm[:nx]
     # forward: MS_k padded to (nx, nv) (zeros from column k nu on) and m_k; the products run as
     # straight-line compiled code (`_Products`), faster than casadi's sparse kernel on these dense blocks
-    mul = _Products(nv)
+    mul = _Products(nv, nu)
     MS, m = [ca.MX(nx, nv)], [Pmx[:nx] - x0]
     for k in range(N):
         Bk = ca.horzcat(ca.MX(nx, k * nu), B[k], ca.MX(nx, nv - (k + 1) * nu))
