@@ -36,6 +36,12 @@ runs the v1 / current pair R times alternately and reports the CPU-median ratio 
 
 Run: ``.venv/bin/python bench/nmpc.py [--scenario eight-tracking] [--rti-time 6] [--nlp-time 0.2] [--quick]
 [--repeats 2]``; writes ``bench/results/nmpc.json`` (``nmpc_quick.json`` with ``--quick``).
+
+The speed goal of issue 16 (``qpsol="daqp-condensed"``, `singletrack.mpc.nmpc.dense_qp`):
+``OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/nmpc.py --goal [--scenario agile-eight] [--rti-time 6]
+[--repeats 3] [--substeps 3]`` runs the old path (``rti_v1``; on agile-eight the current OSQP path),
+OSQP, DAQP condensed and DAQP with other substeps alternately, then a paired replay and the RK4
+one-interval errors per substep count; writes ``bench/results/nmpc_goal_<scenario>.json``.
 """
 
 from __future__ import annotations
