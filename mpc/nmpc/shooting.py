@@ -6,6 +6,10 @@ bounds, and transcribes the horizon of N intervals stage-wise ordered ``x0, u0, 
 with the gap-closing constraints first in each stage.  The measured state and any further
 parameters (references, the previous control) are parameters of the problem.
 
+``qpsol="daqp-condensed"``: the QP condensed onto the inputs by the compiled QP-data function
+itself and solved by DAQP (`singletrack.mpc.nmpc.dense_qp`); ``rti_step`` then never builds the
+sparse QP (unless another ``qp`` is passed).
+
 Solvers (``mode``):
 
 * ``"rti"``: real-time iteration, one Gauss-Newton SQP step per sample: the QP
@@ -69,6 +73,14 @@ re-setup; the numeric re-factorization with new P, A is inherent), without polis
 3.50-3.56 ms; exact steps (3e-10).  The QP-data function compiled with -O3 -march=native: 1.57 ms
 against 1.91 ms at -O1.  The step is QP data ~1.9 + QP ~2.0 + overhead ~0.45 ms; the QP data and
 overhead alone are ~60% of today's step, so no QP solver reaches the 0.5x goal.
+
+Issue 16's fourth session (``qpsol="daqp-condensed"``, `singletrack.mpc.nmpc.dense_qp`: the
+condensing inside the compiled QP-data function, DAQP on the least-distance form; ``bench/nmpc.py
+--goal``, process CPU, load 17-22 on 2 cores): the RTI step 0.66x the old path's (3.6-4.1 against
+5.4-6.3 ms), same closed loop.  Fewer RK4 substeps: 2 are unstable on eight-tracking (97 fallbacks
+in 100 steps; one interval's error in the roll rate 0.24 rad/s against 3.1e-4 with 4); 3 give the
+same closed loop (rms 0.0658 m, 0 fallbacks) at 0.59-0.62x, but a 30x larger one-interval error
+(9.4e-3 rad/s in the roll rate), so they are not "equal accuracy" and 4 stay the default.
 """
 
 from __future__ import annotations
@@ -144,8 +156,8 @@ class MultipleShootingProblem:
         self.n_stage_p = int(n_stage_p)
         if not (isinstance(threads, int) and threads >= 1):
             raise ConfigError(f"MultipleShootingProblem.threads = {threads!r}; accepted: an integer >= 1")
-        if qpsol == "qpoases-condensed" and mode == "rti" and qp_data != "structured":
-            raise ConfigError("MultipleShootingProblem: qpsol = 'qpoases-condensed' needs qp_data = 'structured'; "
+        if qpsol in ("qpoases-condensed", "daqp-condensed") and mode == "rti" and qp_data != "structured":
+            raise ConfigError(f"MultipleShootingProblem: qpsol = {qpsol!r} needs qp_data = 'structured'; "
                               f"got qp_data = {qp_data!r}")
         if threads > 1 and qpsol == "hpipm":
             raise ConfigError("MultipleShootingProblem: threads > 1 with qpsol = 'hpipm'; accepted: threads = 1 "
@@ -207,6 +219,7 @@ class MultipleShootingProblem:
         self._qp_duals, self._warm_duals = None, False
         self.lifted = None  # the QP in OCP form (qpsol 'hpipm')
         self.condensed = None  # the QP condensed onto the inputs (qpsol 'qpoases-condensed')
+        self.dense = None  # the condensed QP from one compiled function, DAQP (qpsol 'daqp-condensed')
         if mode == "rti":
             if qpsol == "hpipm":
                 if not structured:
@@ -252,6 +265,12 @@ class MultipleShootingProblem:
                 qopts = {"print_iter": False, "print_header": False, "error_on_fail": False}
             if self.lifted is not None:
                 self.qp = self.lifted.solver
+            elif qpsol == "daqp-condensed":  # self.qp: OSQP on the sparse QP (for rti_step(qp=), backups)
+                self.dense = self._dense_qp(stage_jacobian or self._ad_stage(step, xs, us, self._ps), stage_pc,
+                                            xs, us, W, Pm, R, regularization, stage_rows, codegen)
+                self.qp = ca.conic("nmpc_qp", "osqp", {"h": Hs, "a": Asp},
+                                   {"osqp": {"verbose": False, "eps_abs": qp_tolerance, "eps_rel": qp_tolerance,
+                                             "polish": True, "max_iter": 4000, "rho": 1.0}, "error_on_fail": False})
             elif qpsol == "qpoases-condensed":  # self.qp: the sparse qpOASES on the same QP (for rti_step(qp=))
                 from singletrack.mpc.nmpc.condensing import CondensedQP
                 self.condensed = CondensedQP(self, stage_rows)
@@ -322,6 +341,25 @@ class MultipleShootingProblem:
         Wm, Pmx, blocks = self._stage_blocks(stage_jacobian, stage_pc, xs, us)
         return LiftedQP(self, Wm, Pmx, blocks, W, Pm, R, regularization, stage_rows, hpipm_options)
 
+    def _dense_qp(self, stage_jacobian, stage_pc, xs, us, W, Pm, R, regularization, stage_rows, codegen):
+        """The condensed QP from one (compiled) function, DAQP (`singletrack.mpc.nmpc.dense_qp`)."""
+        from singletrack.mpc.nmpc.dense_qp import DenseCondensedQP, condensed_qp_function
+        self._check_stage_jacobian(stage_jacobian)
+        Wm, Pmx, blocks = self._stage_blocks(stage_jacobian, stage_pc, xs, us)
+        Jr = ca.jacobian(R, W)
+        H = 2 * ca.mtimes(Jr.T, Jr) + 2 * regularization * ca.SX.eye(self.nw)
+        cost = ca.Function("ms_cost", [W, Pm], [H, 2 * ca.mtimes(Jr.T, R), ca.sumsqr(R)], {"cse": True})
+        fn, layout = condensed_qp_function(self, Wm, Pmx, blocks, cost, stage_rows)
+        self.dense_codegen = False
+        if codegen:
+            from singletrack.codegen import compile_function
+            # -O3 (portable; no -march): on this straight-line block code 15% less CPU than -O1 (4.42 ->
+            # 3.77 ms, -O2 3.90, -O3 -march=native 3.47; one run at load 17 on 2 cores, N = 40)
+            compiled = compile_function(fn, ("-O3",))
+            if compiled is not None:
+                fn, self.dense_codegen = compiled, True
+        return DenseCondensedQP(fn, layout, self.nw)
+
     def _check_stage_jacobian(self, stage_jacobian) -> None:
         nx, nu = self.nx, self.nu
         if (stage_jacobian.n_in() != 2 + len(self._ps) or stage_jacobian.n_out() != 3
@@ -374,6 +412,8 @@ class MultipleShootingProblem:
         self._qp_duals = None
         if self.condensed is not None:
             self.condensed.reset()
+        if self.dense is not None:
+            self.dense.reset()
 
     def rti_step(self, w: np.ndarray, p: np.ndarray, qp: ca.Function | None = None) -> tuple[np.ndarray | None, dict]:
         """One Gauss-Newton SQP step from ``w`` (full step).
@@ -398,6 +438,9 @@ class MultipleShootingProblem:
             QP data evaluation and of the QP solve (``qp_data_time``, ``qp_time``, ``qp_data_cpu``,
             ``qp_cpu``; s).
         """
+        if self.dense is not None and qp is None:  # the condensed QP from one function, DAQP
+            from singletrack.mpc.nmpc.dense_qp import rti_step_dense
+            return rti_step_dense(self, w, p)
         t0, c0 = time.perf_counter(), time.process_time()
         lifted = self.lifted if qp is None else None
         if lifted is not None:  # HPIPM on the QP in OCP form; the step of the original variables is d[lift]
