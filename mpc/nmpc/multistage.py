@@ -1,0 +1,325 @@
+"""Robust multi-stage NMPC on a scenario tree (`MultiStageNMPC`), in the way of do-mpc's.
+
+The tree (`singletrack.mpc.nmpc.scenarios.ScenarioTree`) has S scenarios, each a set of the
+prediction model's parameters (e.g. h_b, mass and tire stiffness at +-20 %), and robust horizon 1:
+it branches once, at the root.  Every scenario s has its own plan ``(x^s_k, u^s_k)`` predicted
+with its own parameters; the first input is shared (non-anticipativity: it is applied before the
+true parameters reveal themselves), the later ones are each scenario's own (recourse):
+
+    min  sum_s omega_s J(x^s, u^s; p_s)
+    s.t. x^s_0 = x_meas,   x^s_{k+1} = F(x^s_k, u^s_k; p_s),   u^s_0 = u^1_0   (s = 2..S),
+         each scenario's bounds and constraint rows with its own parameters,
+
+with ``J`` the nominal controller's least-squares cost (its stage, terminal and input-rate terms,
+weights and references) and ``omega_s`` the tree's weights (mean 1: `ScenarioTree`).  (Lucia,
+Finkler & Engell, J. Process Control 23 (2013) 1306; do-mpc's ``n_robust = 1``.)
+
+How it is built on the general builder (`singletrack.mpc.nmpc.builder.NMPC`): a *stacked* model
+whose state is the S scenarios' states and whose control is S copies of the controls (`stack_model`;
+scenario 1's come first and carry the model's names, so the builder's "leading states and controls
+are the plant's" holds, and the applied control is scenario 1's first one), a stacked `NMPCProblem`
+(`stack_problem`: every term of the nominal problem once per scenario, as a residual read through
+that scenario's names and parameters, its reference the nominal controller's reference block, a
+node parameter), the input rates of scenarios 2..S (`MultiStageNMPC._residuals`) and the
+non-anticipativity rows ``u^s_0 - u^1_0 = 0`` on stage 0 (`MultiStageNMPC._path_constraints`).
+What the nominal controller knows of its task (its reference or path, its controller states, its
+fresh plans) is asked of it, on scenario 1's plan: `MultiStageNMPC` wraps a built nominal
+controller (`NMPCTracking`, `NMPCPathFollowing`, or any `NMPC` with fixed parameters).
+
+Node 0 is shared: every scenario starts from the measured state and the nominal controller's
+controller states (e.g. the path parameter) of scenario 1's shifted plan.
+
+Cost: the QP has S times the nominal variables and rows; the RTI step's QP data and QP grow
+about S-fold (measured against the nominal NMPC in ``bench/multistage.py``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import casadi as ca
+import numpy as np
+
+from singletrack._validate import instance_of
+from singletrack.errors import ConfigError
+from singletrack.models.core import Model
+from singletrack.mpc.nmpc.builder import NMPC
+from singletrack.mpc.nmpc.problem import NMPCProblem
+from singletrack.mpc.nmpc.scenarios import ScenarioTree
+
+__all__ = ["MultiStageNMPC", "stack_model", "stack_problem", "scenario_name"]
+
+#: Name of the node parameter that carries the nominal controller's reference block.
+NOMINAL_REF = "nominal_reference"
+#: A step whose plan leaves the bounds by more than this many QP tolerances is a failed step (the
+#: path-following NMPC's check, `singletrack.mpc.nmpc.path.BOUND_TOLERANCE_FACTOR`).
+BOUND_TOLERANCE_FACTOR = 10.0
+
+
+def scenario_name(name: str, s: int) -> str:
+    """The stacked model's name of variable ``name`` of scenario ``s`` (0-based): ``name`` for s = 0."""
+    return name if s == 0 else f"{name}__s{s + 1}"
+
+
+def stack_model(model: Model, scales: np.ndarray) -> Model:
+    """The S scenarios of ``model`` side by side: state ``(x^1, ..., x^S)``, control ``(u^1, ..., u^S)``.
+
+    Parameters
+    ----------
+    model : Model
+        The nominal prediction model (it may carry controller states and controls).
+    scales : numpy.ndarray, shape (S, n_p)
+        Parameter multipliers of each scenario (`ScenarioTree.resolve`): scenario s predicts with
+        ``p * scales[s]``, ``p`` the stacked model's (nominal) parameters.
+
+    Returns
+    -------
+    Model
+        ``xdot^s = f(x^s, u^s, p * scales[s])``; variables and outputs of scenario s named by
+        `scenario_name`; bounds and units the model's, repeated.
+    """
+    S, nx, nu = scales.shape[0], model.nx, model.nu
+    x, u, p = ca.SX.sym("x", S * nx), ca.SX.sym("u", S * nu), ca.SX.sym("p", model.n_p)
+    xdot, outputs = [], {}
+    for s in range(S):
+        xs, us, ps = x[s * nx:(s + 1) * nx], u[s * nu:(s + 1) * nu], p * ca.DM(scales[s])
+        xdot.append(model.f(xs, us, ps))
+        if model.output_function is not None and model.output_units:
+            out = model.output_function(x=xs, u=us, p=ps)
+            outputs.update({scenario_name(k, s): (out[k], unit) for k, unit in model.output_units.items()})
+    rep = lambda names: [scenario_name(n, s) for s in range(S) for n in names]  # noqa: E731
+    return Model.from_casadi(
+        f"{model.name}_ms{S}", x, u, ca.vertcat(*xdot), p, state_names=rep(model.state_names),
+        control_names=rep(model.control_names), parameter_names=list(model.parameter_names),
+        p_default=model.p_default, state_units=list(model.x.units) * S, control_units=list(model.u.units) * S,
+        parameter_units=list(model.p.units),
+        state_bounds=(np.tile(model.x.lower, S), np.tile(model.x.upper, S)),
+        control_bounds=(np.tile(model.u.lower, S), np.tile(model.u.upper, S)), outputs=outputs)
+
+
+class _ScenarioView(Mapping):
+    """One scenario's symbols by the nominal model's names (a `Variables` of the stacked model read
+    through `scenario_name`), its parameters scaled, node parameters from the nominal reference block."""
+
+    def __init__(self, v, s: int, scale: np.ndarray, model: Model, node_rows: dict) -> None:
+        self.v, self.s, self.scale, self.model, self.node_rows = v, s, scale, model, node_rows
+
+    def __getitem__(self, name: str):
+        if name in self.node_rows:
+            return self.v[NOMINAL_REF][self.node_rows[name]]
+        if name in self.model.parameter_names:
+            return self.v[name] * float(self.scale[self.model.parameter_names.index(name)])
+        return self.v[scenario_name(name, self.s)]
+
+    def __iter__(self):
+        return iter(self.model.state_names)
+
+    def __len__(self) -> int:
+        return self.model.nx
+
+
+def stack_problem(spec, scales: np.ndarray, weights: np.ndarray) -> NMPCProblem:
+    """The nominal `ResolvedProblem` ``spec`` once per scenario, on `stack_model`'s names.
+
+    Every stage and terminal term of scenario s becomes a residual ``t(view_s) - r_t`` with weights
+    ``omega_s w_t`` (``r_t`` the nominal reference rows, read from the node parameter
+    `NOMINAL_REF`), output bounds and constraint rows become constraint rows of each scenario, and
+    the input rates of scenario 1 (the applied controls) stay input rates (``omega_1 w``; those of
+    the other scenarios are `MultiStageNMPC._residuals`).  State and control bounds are the
+    stacked model's (the nominal spec's, repeated: `MultiStageNMPC`).
+
+    Raises
+    ------
+    ConfigError
+        If the nominal problem has soft bounds (their slack controls are the builder's, not the
+        model's; no nominal controller of the toolbox uses them).
+    """
+    if spec.soft:
+        raise ConfigError("stack_problem: the nominal problem has soft bounds; accepted: a problem without "
+                          "soft_bounds (write soft constraints as constraint rows with slack controls)")
+    base, problem = spec.model, spec.problem
+    raw = {"stage": dict(problem.stage), "terminal": dict(problem.terminal)}
+
+    def view(v, s):
+        return _ScenarioView(v, s, scales[s], base, spec.node_rows)
+
+    def residual(t, s):
+        return lambda v: t.value(view(v, s), problem) - v[NOMINAL_REF][t.ref_rows]
+
+    def constraint(fn, s):
+        return lambda v: fn(view(v, s))
+
+    residuals, stage, terminal, constraints = {}, {}, {}, {}
+    for s in range(scales.shape[0]):
+        om = float(weights[s])
+        for where, terms, out in (("stage", spec.stage, stage), ("terminal", spec.terminal, terminal)):
+            for t in terms:
+                key = f"{where}:{t.name}:{s + 1}"
+                residuals[key] = residual(t, s)
+                out[key] = tuple(om * w for w in raw[where][t.name])
+        for name, lo, hi in spec.output_bounds:
+            constraints[f"bound:{name}:{s + 1}"] = (constraint(lambda v, n=name: v[n], s), lo, hi)
+        for name, fn, lo, hi in spec.constraints:
+            constraints[f"{name}:{s + 1}"] = (constraint(fn, s), lo, hi)
+    rates = {n: float(weights[0]) * w for n, w in problem.input_rates}
+    return NMPCProblem(stage=stage, terminal=terminal, input_rates=rates, residuals=residuals,
+                       constraints=constraints, node_parameters={NOMINAL_REF: spec.n_ref})
+
+
+class MultiStageNMPC(NMPC):
+    """Robust multi-stage NMPC of a nominal builder NMPC over a scenario tree (a `Controller`).
+
+    Parameters
+    ----------
+    nominal : NMPC
+        A built nominal controller (`NMPCTracking`, `NMPCPathFollowing`, ...): its cost, bounds,
+        constraints, options and task (reference, controller states, fresh plans) are the tree's.
+        It keeps its own problem; this controller asks it for references and plans only.
+    tree : ScenarioTree, optional
+        Default `ScenarioTree()`: h_b, mass and tire stiffness at +-20 %, nominal and the six
+        one-at-a-time extremes (7 scenarios).
+
+    Attributes
+    ----------
+    tree : ScenarioTree
+    scales : numpy.ndarray, shape (S, n_p)
+        Parameter multipliers of each scenario.
+    S : int
+
+    Raises
+    ------
+    ConfigError
+        Before anything is built: on a scenario name that is not a parameter of the model, a
+        range or multiplier that is not physical (`ScenarioTree`), a nominal problem with soft bounds.
+    """
+
+    def __init__(self, nominal: NMPC, tree: ScenarioTree | None = None) -> None:
+        instance_of("MultiStageNMPC.nominal", nominal, NMPC, "built NMPC (NMPCTracking, NMPCPathFollowing, ...)")
+        tree = ScenarioTree() if tree is None else tree
+        instance_of("MultiStageNMPC.tree", tree, ScenarioTree)
+        self.tree, self.nominal = tree, nominal
+        self.scales = tree.resolve(nominal.prediction)
+        self.S = len(tree)
+        base = nominal.prediction
+        self._nxb, self._nub = base.nx, base.nu
+        problem = stack_problem(nominal.spec, self.scales, tree.weights)
+        pred = stack_model(_with_bounds(base, nominal.spec), self.scales)
+        self._reinit_resets_failures = nominal._reinit_resets_failures
+        self._rates = [(base.control_names.index(n), w) for n, w in nominal.spec.problem.input_rates if w > 0]
+        super().__init__(nominal.model, problem, nominal.options, nominal.parameters, prediction=pred,
+                         fixed_parameters=nominal._fixed)
+        self._nominal_rows = self.spec.node_rows[NOMINAL_REF]
+        self._backup_qp = None
+        po = getattr(nominal, "path_options", None)
+        if self.options.mode == "rti" and getattr(nominal, "_backup_qp", None) is not None:
+            from singletrack.mpc.nmpc.path import _BACKUP_QP_OPTIONS
+            qd = self.problem.qp_data
+            self._backup_qp = ca.conic("nmpc_ms_qp_backup", po.backup_qpsol,
+                                       {"h": qd.sparsity_out(0), "a": qd.sparsity_out(2)},
+                                       _BACKUP_QP_OPTIONS.get(po.backup_qpsol, {"error_on_fail": False}))
+
+    # ------------------------------------------------------------------ the stacked problem
+    def _residuals(self, X, U, q):
+        """The builder's rows (scenario 1's input rates among them) and the input rates of scenarios 2..S."""
+        res = [super()._residuals(X, U, q)]
+        if self._rates:
+            u_prev, nub, sq = self._split_q(q)[1], self._nub, math.sqrt(self.options.dt)
+            for s in range(1, self.S):
+                om = float(self.tree.weights[s])
+                for k in range(self.options.horizon):
+                    for j, w in self._rates:
+                        prev = u_prev[j] if k == 0 else U[k - 1][s * nub + j]
+                        res.append(sq * math.sqrt(om * w) * (U[k][s * nub + j] - prev))
+        return ca.vertcat(*res)
+
+    def _path_constraints(self, k, xk, uk, ps=None):
+        """Stage 0: non-anticipativity ``u^s_0 - u^1_0 = 0``, s = 2..S (the whole first control);
+        stages 1..N-1: each scenario's rows (the builder's)."""
+        if k > 0:
+            return super()._path_constraints(k, xk, uk, ps)
+        if self.S == 1:
+            return None
+        nub = self._nub
+        g = ca.vertcat(*[uk[s * nub:(s + 1) * nub] - uk[:nub] for s in range(1, self.S)])
+        zeros = [0.0] * ((self.S - 1) * nub)
+        return g, zeros, zeros
+
+    # ------------------------------------------------------------------ scenario 1 <-> the nominal controller
+    def scenario_plan(self, w: np.ndarray, s: int = 0) -> np.ndarray:
+        """Scenario ``s``'s plan (0-based) as a decision vector of the nominal problem."""
+        Xs, Us = self.problem.split(w)
+        nxb, nub = self._nxb, self._nub
+        return self.nominal.problem.join(Xs[:, s * nxb:(s + 1) * nxb], Us[:, s * nub:(s + 1) * nub])
+
+    def scenario_plans(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The current plan of every scenario: states ``(N+1, nx)`` and controls ``(N, nu)`` of the nominal problem."""
+        Xs, Us = self.plan()
+        nxb, nub = self._nxb, self._nub
+        return [(Xs[:, s * nxb:(s + 1) * nxb], Us[:, s * nub:(s + 1) * nub]) for s in range(self.S)]
+
+    def _sync(self) -> None:
+        self.nominal._u_prev = self._u_prev.copy()
+
+    def _initial_control(self) -> np.ndarray:
+        return self.nominal._initial_control()
+
+    def _fresh_plan(self, t, x, stale=None):
+        """The nominal controller's fresh plan, for every scenario."""
+        self._sync()
+        wb = self.nominal._fresh_plan(t, x, None if stale is None else self.scenario_plan(stale))
+        Xb, Ub = self.nominal.problem.split(wb)
+        return self._plan_from(np.tile(Xb, (1, self.S)), np.tile(Ub, (1, self.S)), x)
+
+    def _node0(self, x, w0):
+        """The shared root: the nominal controller's node 0 from scenario 1's shifted plan, for every scenario."""
+        return np.tile(self.nominal._node0(x, self.scenario_plan(w0)), self.S)
+
+    def _problem_parameters(self, t, x, w):
+        """``(node 0, q)`` with the nominal controller's reference block (computed on scenario 1's plan)."""
+        self._sync()
+        self.nominal._problem_parameters(t, x, self.scenario_plan(w))
+        self._ref[self._nominal_rows, :] = self.nominal._ref
+        return self._pack(w[: self.prediction.nx], self._ref)
+
+    def _finish_step(self, t, x, node0, stats):
+        info = dict(self.nominal._finish_step(t, x, node0[: self._nxb], stats))
+        info["backup_qp"] = bool(stats.get("backup_qp", False))
+        return info
+
+    # ------------------------------------------------------------------ the RTI step
+    def _rti_step(self, w, pval):
+        """One RTI step with the bound check of the path-following NMPC and its second QP solver, if any."""
+        w_new, st = self._checked(self.problem.rti_step(w, pval))
+        st["backup_qp"] = False
+        if w_new is None and self._backup_qp is not None:
+            first = st["status"]
+            w_new, st = self._checked(self.problem.rti_step(w, pval, qp=self._backup_qp))
+            st["status"] = f"{self.options.qpsol}: {first}; backup: {st['status']}"
+            st["backup_qp"] = True
+        return w_new, st
+
+    def _checked(self, result):
+        pb, (w_new, st) = self.problem, result
+        st = dict(st)
+        if w_new is not None:
+            viol = float(max(np.max(pb.lbw - w_new), np.max(w_new - pb.ubw)))
+            if viol > BOUND_TOLERANCE_FACTOR * self.options.qp_tolerance:
+                w_new = None
+                st.update(status=f"{st['status']}; step violates the bounds by {viol:.3g}", success=False)
+        return w_new, st
+
+
+def _with_bounds(model: Model, spec) -> Model:
+    """``model`` with the nominal problem's state and control bounds as its own (the stacked model repeats them)."""
+    if (np.array_equal(model.x.lower, spec.lbx) and np.array_equal(model.x.upper, spec.ubx)
+            and np.array_equal(model.u.lower, spec.lbu) and np.array_equal(model.u.upper, spec.ubu)):
+        return model
+    x, u, p = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu), ca.SX.sym("p", model.n_p)
+    out = model.output_function(x=x, u=u, p=p) if model.output_function is not None and model.output_units else {}
+    return Model.from_casadi(
+        model.name, x, u, model.f(x, u, p), p, state_names=list(model.state_names),
+        control_names=list(model.control_names), parameter_names=list(model.parameter_names),
+        p_default=model.p_default, state_units=list(model.x.units), control_units=list(model.u.units),
+        parameter_units=list(model.p.units), state_bounds=(spec.lbx, spec.ubx), control_bounds=(spec.lbu, spec.ubu),
+        outputs={k: (out[k], unit) for k, unit in model.output_units.items()})
