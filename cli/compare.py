@@ -15,6 +15,8 @@ DESCRIPTION = ("Runs every controller on the same plant, noise, start and actuat
 #: `singletrack.analysis.compare.COMPARE_SCENARIOS` and `CONTROLLERS` (copied: --help imports no numerics).
 SCENARIOS = ("eight-tracking", "eight-path", "agile-eight")
 CONTROLLERS = ("nmpc", "eic", "velocity-field")
+#: `singletrack.analysis.compare.EXTRA_CONTROLLERS`: run only when named.
+EXTRA_CONTROLLERS = ("nmpc-multistage",)
 
 
 def add_arguments(parser):
@@ -24,8 +26,9 @@ def add_arguments(parser):
     parser.add_argument("--quick", action="store_true",
                         help="demo size: one scenario, one lap (49.7 s) per nominal run, 4 robustness cases "
                              "of 6 s, NMPC horizon 20 (about 2 minutes)")
-    parser.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS,
-                        help="controllers to compare (default: all three)")
+    parser.add_argument("--controllers", nargs="+", default=list(CONTROLLERS),
+                        choices=(*CONTROLLERS, *EXTRA_CONTROLLERS),
+                        help="controllers to compare (default: the first three; nmpc-multistage only when named)")
     parser.add_argument("--no-robustness", action="store_true", help="skip the robustness set")
     parser.add_argument("--t-final", type=positive("--t-final", "s", lim.MAX_TIME), default=None, metavar="S",
                         help=f"simulated time of the nominal runs, s, at most {lim.MAX_TIME:g} (default: the "

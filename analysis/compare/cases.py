@@ -24,6 +24,9 @@ from singletrack.mpc.nmpc import NMPCLimits, NMPCOptions, NMPCWeights
 
 __all__ = [
     "CONTROLLERS",
+    "EXTRA_CONTROLLERS",
+    "KNOWN_CONTROLLERS",
+    "NMPC_CONTROLLERS",
     "COMPARE_SCENARIOS",
     "ACTUATOR_LIMITS",
     "TIRE_STIFFNESS_PARAMETERS",
@@ -48,6 +51,14 @@ __all__ = [
 ]
 
 CONTROLLERS = ("nmpc", "eic", "velocity-field")
+#: Controllers run only when named (``controllers=``, ``--controllers``): the robust multi-stage NMPC
+#: (`singletrack.mpc.nmpc.multistage.MultiStageNMPC` of the compared ``nmpc`` over h_b, mass and tire
+#: stiffness at +-20 %, 7 scenarios; its step is several times the nominal one's).
+EXTRA_CONTROLLERS = ("nmpc-multistage",)
+#: Every controller `run_case` builds.
+KNOWN_CONTROLLERS = CONTROLLERS + EXTRA_CONTROLLERS
+#: The receding-horizon controllers (their runs report solve times and fallbacks).
+NMPC_CONTROLLERS = ("nmpc", "nmpc-multistage")
 COMPARE_SCENARIOS = ("eight-tracking", "eight-path", "agile-eight")
 
 #: Plant-side actuator limits, clipped in the simulator for every controller: the `EICLimits`/`NMPCLimits`

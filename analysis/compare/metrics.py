@@ -48,7 +48,7 @@ def solver_stats(ds: xr.Dataset, kind: str) -> dict:
     wall = ds["controller_wall_time"].values if "controller_wall_time" in ds else np.array([])
     out["step_time_median_s"] = float(np.median(wall)) if wall.size else None
     out["step_time_max_s"] = float(wall.max()) if wall.size else None
-    if kind == "nmpc":
+    if kind in ("nmpc", "nmpc-multistage"):
         st = ds["info_solve_time"].values if "info_solve_time" in ds else np.array([])
         st = st[np.isfinite(st)]
         out["solve_time_median_s"] = float(np.median(st)) if st.size else None

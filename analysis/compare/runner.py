@@ -22,7 +22,8 @@ import xarray as xr
 
 from singletrack.analysis.compare.cases import (
     ACTUATOR_LIMITS,
-    CONTROLLERS,
+    KNOWN_CONTROLLERS,
+    NMPC_CONTROLLERS,
     NOMINAL,
     CompareOptions,
     RobustnessCase,
@@ -54,6 +55,7 @@ from singletrack.mpc import (
     VelocityFieldPathFollowing,
     simulate,
 )
+from singletrack.mpc.nmpc.multistage import MultiStageNMPC
 from singletrack.mpc.simulation import roll_limit
 
 __all__ = ["RunResult", "LOG_LINES_PER_RUN", "native_output_to", "stop_rule", "run_case"]
@@ -153,12 +155,14 @@ def stop_rule(plant: Model, options: CompareOptions) -> Callable[[float, np.ndar
 def _make_controller(kind: str, scenario: str, plant: Model, reference, options: CompareOptions):
     """The controller ``kind`` of ``scenario`` (package docstring, "Which controller does what")."""
     spec = SCENARIOS[scenario]
-    if kind == "nmpc":
+    if kind in NMPC_CONTROLLERS:
         prediction = tire_set_motorcycle(prediction_tire(spec.tire), options)
         if nmpc_is_path_following(scenario, options):
             ctrl = NMPCPathFollowing(prediction, reference, options.nmpc)
         else:
             ctrl = NMPCTracking(prediction, reference, options.nmpc)
+        if kind == "nmpc-multistage":  # the same NMPC over the default scenario tree (h_b, m, tires +-20 %)
+            ctrl = MultiStageNMPC(ctrl)
         if options.nmpc_filter:
             ctrl = FilteredController(ctrl, ModelStateFilter(
                 prediction, MeasurementNoise.dissertation(prediction).as_dict(),
@@ -171,7 +175,7 @@ def _make_controller(kind: str, scenario: str, plant: Model, reference, options:
             if options.vf_variant == "augmented" else {}
         return VelocityFieldPathFollowing(plant, reference,
                                           VelocityFieldOptions(beta_1=spec.beta_1, beta_2=spec.beta_2, **extra))
-    raise ConfigError(f"controller {kind!r}; accepted: {', '.join(CONTROLLERS)}")
+    raise ConfigError(f"controller {kind!r}; accepted: {', '.join(KNOWN_CONTROLLERS)}")
 
 
 def _controller_options(o: CompareOptions) -> CompareOptions:
@@ -196,7 +200,7 @@ def run_case(scenario: str, controller: str, case: RobustnessCase = NOMINAL, *, 
     ----------
     scenario : str
         One of `COMPARE_SCENARIOS` (any key of `SCENARIOS` works).
-    controller : {"nmpc", "eic", "velocity-field"}
+    controller : {"nmpc", "eic", "velocity-field", "nmpc-multistage"}
     case : RobustnessCase
         Plant perturbation, delay and noise scale (`NOMINAL` by default).
     seed : int
@@ -225,8 +229,8 @@ def run_case(scenario: str, controller: str, case: RobustnessCase = NOMINAL, *, 
     """
     if scenario not in SCENARIOS:
         raise ConfigError(f"unknown scenario {scenario!r}; accepted: {', '.join(SCENARIOS)}")
-    if controller not in CONTROLLERS:
-        raise ConfigError(f"controller {controller!r}; accepted: {', '.join(CONTROLLERS)}")
+    if controller not in KNOWN_CONTROLLERS:
+        raise ConfigError(f"controller {controller!r}; accepted: {', '.join(KNOWN_CONTROLLERS)}")
     o = options or CompareOptions()
     spec = replace(SCENARIOS[scenario], v0=None)  # start on the reference at its speed (package docstring)
     T = float(t_final) if t_final is not None else nominal_t_final(scenario, o)
@@ -258,7 +262,7 @@ def run_case(scenario: str, controller: str, case: RobustnessCase = NOMINAL, *, 
                  t_end_s=0.0, wall_time_s=time.perf_counter() - t0, build_time_s=None, controller_reused=None,
                  input_rate_rms=None,
                  clip_count=None, step_time_median_s=None, step_time_max_s=None)
-        if controller == "nmpc":
+        if controller in NMPC_CONTROLLERS:
             m.update(solve_time_median_s=None, solve_time_p95_s=None, solve_time_max_s=None, fallbacks=None)
         m["success"], m["success_reason"] = False, f"exception: {type(exc).__name__}"
         return RunResult(scenario, controller, case, m, None)

@@ -17,6 +17,7 @@ from singletrack.analysis.compare.cases import (
     ACTUATOR_LIMITS,
     COMPARE_SCENARIOS,
     CONTROLLERS,
+    KNOWN_CONTROLLERS,
     NOMINAL,
     QUICK_ROBUSTNESS_CASES,
     QUICK_SCENARIO,
@@ -204,7 +205,7 @@ def run_compare(scenario: str = "all", out: str | os.PathLike = "results/compare
         `QUICK_NMPC_HORIZON` unless ``options`` is given (`quick_options`).
     seed : int
         Noise seed of every run.
-    controllers : sequence of {"nmpc", "eic", "velocity-field"}
+    controllers : sequence of {"nmpc", "eic", "velocity-field", "nmpc-multistage"}
     robustness : bool
         Run the robustness set.
     progress : callable(str), optional
@@ -232,9 +233,9 @@ def run_compare(scenario: str = "all", out: str | os.PathLike = "results/compare
     if scenario != "all" and scenario not in COMPARE_SCENARIOS:
         raise ConfigError(f"scenario {scenario!r}; accepted: {', '.join(COMPARE_SCENARIOS)} or 'all'")
     controllers = tuple(controllers)
-    bad = [c for c in controllers if c not in CONTROLLERS]
+    bad = [c for c in controllers if c not in KNOWN_CONTROLLERS]
     if bad or not controllers or len(set(controllers)) != len(controllers):
-        raise ConfigError(f"controllers = {controllers!r}; accepted: distinct names among {CONTROLLERS}")
+        raise ConfigError(f"controllers = {controllers!r}; accepted: distinct names among {KNOWN_CONTROLLERS}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ConfigError(f"seed = {seed!r}; accepted: integer >= 0")
     o = quick_options(options) if quick else (options or CompareOptions())

@@ -1,0 +1,120 @@
+"""Robust multi-stage NMPC (`MultiStageNMPC`, `ScenarioTree`): a 2-scenario tree on the eight-tracking start.
+
+Short horizons (N = 8) and CasADi's virtual machine (``codegen=False``) keep each build to a few
+seconds; qpOASES (an active-set solver: it solves each QP exactly, to rounding) makes the
+comparisons exact rather than to an iterative solver's tolerance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from singletrack.analysis.compare.cases import CompareOptions, prediction_tire, tire_set_motorcycle
+from singletrack.analysis.scenarios import SCENARIOS, scenario_initial_state, scenario_reference
+from singletrack.errors import ConfigError
+from singletrack.mpc.nmpc import NMPCTracking
+from singletrack.mpc.nmpc.multistage import MultiStageNMPC
+from singletrack.mpc.nmpc.scenarios import TIRE_STIFFNESS, ScenarioTree
+
+SCENARIO = "eight-tracking"
+
+
+@pytest.fixture(scope="module")
+def setup():
+    o = CompareOptions()
+    spec = replace(SCENARIOS[SCENARIO], v0=None)
+    plant = tire_set_motorcycle(spec.tire, o)
+    reference = scenario_reference(SCENARIO)
+    prediction = tire_set_motorcycle(prediction_tire(spec.tire), o)
+    options = replace(o.nmpc, horizon=8, codegen=False, qpsol="qpoases", init_iterations=5)
+    return prediction, reference, options, scenario_initial_state(plant, reference, spec)
+
+
+def _nominal(setup):
+    prediction, reference, options, _x0 = setup
+    return NMPCTracking(prediction, reference, options)
+
+
+def test_identical_two_scenario_tree_moves_as_the_nominal_nmpc(setup):
+    """Two identical scenarios with weights of mean 1: the stacked QP is twice the nominal one (the
+    Levenberg-Marquardt term included) plus equality rows its symmetric solution meets, so the
+    first move is the nominal NMPC's over several closed-loop steps."""
+    x0 = setup[3]
+    nominal = _nominal(setup)
+    tree = MultiStageNMPC(_nominal(setup), ScenarioTree(scenarios=[{}, {}]))
+    assert tree.S == 2 and tree.problem.nw == 2 * nominal.problem.nw
+    for k in range(4):
+        ua, ia = nominal.step(0.02 * k, x0)
+        ub, ib = tree.step(0.02 * k, x0)
+        assert ia["success"] and ib["success"]
+        # 1e-8: both QPs are solved exactly by the active-set qpOASES; what is left is the rounding of a
+        # KKT system of twice the size and twice the scale (measured 1e-12..4e-10 with OSQP's polish).
+        np.testing.assert_allclose(ub, ua, rtol=0, atol=1e-8)
+        assert ib["cost"] == pytest.approx(2 * ia["cost"], rel=1e-8)  # S x the nominal cost (same reason)
+
+
+def test_two_scenario_tree_shares_its_first_input_only(setup):
+    """Nominal and h_b x1.3: the first inputs of the two plans are equal (non-anticipativity), the
+    later ones differ (recourse), and the applied control is the shared first input."""
+    x0 = setup[3]
+    tree = MultiStageNMPC(_nominal(setup), ScenarioTree(scenarios=[{}, {"h_b": 1.3}]))
+    for k in range(3):
+        u, info = tree.step(0.02 * k, x0)
+        assert info["success"]
+        (X1, U1), (X2, U2) = tree.scenario_plans()
+        # 1e-9: an equality row of the QP, met exactly by the active-set solver (to rounding)
+        np.testing.assert_allclose(U2[0], U1[0], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(u, np.clip(U1[0, :3], tree._u_lower, tree._u_upper), rtol=0, atol=1e-12)
+        # the shared root: x_0 = x_meas is an equality row of each scenario (met to rounding)
+        np.testing.assert_allclose(X2[0], X1[0], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(X1[0], x0, rtol=0, atol=1e-12)
+        assert np.max(np.abs(U2[1:] - U1[1:])) > 1e-4  # the scenarios' recourse differs
+        assert np.max(np.abs(X2[-1] - X1[-1])) > 1e-4  # and so do their predictions
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(ranges={"h_x": 0.2}), "'h_x', not a parameter"),
+    (dict(scenarios=[{}, {"mass": 1.2}]), "'mass', not a parameter"),
+    (dict(ranges={"I_xz": 0.2}), "'I_xz' = 0.0 .* not varied"),
+])
+def test_scenario_names_must_be_model_parameters(setup, kw, match):
+    with pytest.raises(ConfigError, match=match):
+        MultiStageNMPC(_nominal(setup), ScenarioTree(**kw))
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(ranges={"h_b": 1.2}), r"ranges\['h_b'\] = 1.2; accepted: 0 < r < 1"),
+    (dict(ranges={"m": 0.0}), r"ranges\['m'\] = 0.0; accepted: 0 < r < 1"),
+    (dict(ranges={TIRE_STIFFNESS: -0.2}), r"ranges\['tire_stiffness'\] = -0.2"),
+    (dict(ranges={"m": float("nan")}), r"ranges\['m'\] = nan"),
+    (dict(scenarios=[{}, {"m": -1.2}]), r"scenarios\[1\]\['m'\] = -1.2; accepted: a finite multiplier > 0"),
+    (dict(scenarios=[{}, {"m": "heavy"}]), "accepted: a mapping parameter name -> number"),
+    (dict(scenarios=[]), "a non-empty sequence"),
+    (dict(ranges={"m": 0.2}, scenarios=[{}]), "both ranges and scenarios"),
+    (dict(ranges={}), "at least one parameter range"),
+    (dict(ranges={"m": 0.2}, weights=[1, 2]), "3 finite weights > 0"),
+    (dict(ranges={"m": 0.2}, weights=[1, 0, 1]), "3 finite weights > 0"),
+    (dict(combination="all"), "combination"),
+])
+def test_scenario_ranges_must_be_physical(kw, match):
+    with pytest.raises(ConfigError, match=match):
+        ScenarioTree(**kw)
+
+
+def test_default_tree_is_h_b_mass_and_tires_at_20_percent(setup):
+    tree = ScenarioTree()
+    assert tree.names() == ["nominal", "h_b x1.2", "h_b x0.8", "m x1.2", "m x0.8", "tire_stiffness x1.2",
+                            "tire_stiffness x0.8"]
+    np.testing.assert_allclose(tree.weights, 1.0)
+    scales = tree.resolve(setup[0])
+    names = list(setup[0].parameter_names)
+    tires = [n for n in ("k_lambda", "k_gamma", "k_phi", "k_0x", "k_0y") if n in names]
+    assert tires and np.all(scales[5, [names.index(n) for n in tires]] == 1.2)
+    assert np.count_nonzero(scales != 1.0) == 4 + 2 * len(tires)
+    product = ScenarioTree(combination="product")
+    assert len(product) == 27 and product.names()[0] == "nominal"
+    assert len({s for s in product.scenarios}) == 27
+    np.testing.assert_allclose(ScenarioTree(scenarios=[{}, {}], weights=[1, 3]).weights, [0.5, 1.5])
