@@ -118,3 +118,20 @@ def test_default_tree_is_h_b_mass_and_tires_at_20_percent(setup):
     assert len(product) == 27 and product.names()[0] == "nominal"
     assert len({s for s in product.scenarios}) == 27
     np.testing.assert_allclose(ScenarioTree(scenarios=[{}, {}], weights=[1, 3]).weights, [0.5, 1.5])
+
+
+def test_compare_runs_nmpc_multistage_when_named():
+    """``nmpc-multistage`` is a controller of `run_case` (not of the default set); a short run on the
+    comparison's plant reports the NMPC's solver statistics."""
+    from singletrack.analysis.compare import CONTROLLERS, run_case
+    from singletrack.analysis.compare.cases import KNOWN_CONTROLLERS
+
+    assert "nmpc-multistage" in KNOWN_CONTROLLERS and "nmpc-multistage" not in CONTROLLERS
+    o = CompareOptions(save_datasets=False)
+    o = replace(o, nmpc=replace(o.nmpc, horizon=4, codegen=False, init_iterations=2))
+    res = run_case(SCENARIO, "nmpc-multistage", options=o, t_final=0.06)
+    m = res.metrics
+    assert m["termination"] != "exception", m["termination_detail"]
+    assert m["fallbacks"] == 0 and m["solve_time_median_s"] > 0
+    with pytest.raises(ConfigError, match="nmpc-multistage"):
+        run_case(SCENARIO, "nmpc-robust", options=o, t_final=0.06)

@@ -45,6 +45,7 @@ from singletrack._validate import instance_of
 from singletrack.errors import ConfigError
 from singletrack.models.core import Model
 from singletrack.mpc.nmpc.builder import NMPC
+from singletrack.mpc.nmpc.path import NMPCPathFollowing
 from singletrack.mpc.nmpc.problem import NMPCProblem
 from singletrack.mpc.nmpc.scenarios import ScenarioTree
 
@@ -52,9 +53,6 @@ __all__ = ["MultiStageNMPC", "stack_model", "stack_problem", "scenario_name"]
 
 #: Name of the node parameter that carries the nominal controller's reference block.
 NOMINAL_REF = "nominal_reference"
-#: A step whose plan leaves the bounds by more than this many QP tolerances is a failed step (the
-#: path-following NMPC's check, `singletrack.mpc.nmpc.path.BOUND_TOLERANCE_FACTOR`).
-BOUND_TOLERANCE_FACTOR = 10.0
 
 
 def scenario_name(name: str, s: int) -> str:
@@ -211,7 +209,7 @@ class MultiStageNMPC(NMPC):
                          fixed_parameters=nominal._fixed)
         self._nominal_rows = self.spec.node_rows[NOMINAL_REF]
         self._backup_qp = None
-        po = getattr(nominal, "path_options", None)
+        self.path_options = po = getattr(nominal, "path_options", None)
         if self.options.mode == "rti" and getattr(nominal, "_backup_qp", None) is not None:
             from singletrack.mpc.nmpc.path import _BACKUP_QP_OPTIONS
             qd = self.problem.qp_data
@@ -288,26 +286,11 @@ class MultiStageNMPC(NMPC):
         return info
 
     # ------------------------------------------------------------------ the RTI step
-    def _rti_step(self, w, pval):
-        """One RTI step with the bound check of the path-following NMPC and its second QP solver, if any."""
-        w_new, st = self._checked(self.problem.rti_step(w, pval))
-        st["backup_qp"] = False
-        if w_new is None and self._backup_qp is not None:
-            first = st["status"]
-            w_new, st = self._checked(self.problem.rti_step(w, pval, qp=self._backup_qp))
-            st["status"] = f"{self.options.qpsol}: {first}; backup: {st['status']}"
-            st["backup_qp"] = True
-        return w_new, st
-
-    def _checked(self, result):
-        pb, (w_new, st) = self.problem, result
-        st = dict(st)
-        if w_new is not None:
-            viol = float(max(np.max(pb.lbw - w_new), np.max(w_new - pb.ubw)))
-            if viol > BOUND_TOLERANCE_FACTOR * self.options.qp_tolerance:
-                w_new = None
-                st.update(status=f"{st['status']}; step violates the bounds by {viol:.3g}", success=False)
-        return w_new, st
+    #: One RTI step with the path-following NMPC's bound check of its result and its second QP
+    #: solver (`NMPCPathFollowing._rti_step`; they read ``problem``, ``options``, ``_backup_qp`` and,
+    #: with a backup, ``path_options`` only): for every nominal controller, the check is the same.
+    _rti_step = NMPCPathFollowing._rti_step
+    _checked = NMPCPathFollowing._checked
 
 
 def _with_bounds(model: Model, spec) -> Model:

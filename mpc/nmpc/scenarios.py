@@ -169,8 +169,8 @@ class ScenarioTree:
                 for n in targets:
                     j = names.index(n)
                     if not (math.isfinite(p0[j]) and p0[j] != 0):
-                        raise ConfigError(f"ScenarioTree: parameter {n!r} = {float(p0[j])!r} of model {model.name!r} is "
-                                          "not varied by a multiplier; accepted: parameters with a finite, "
-                                          "non-zero nominal value")
+                        raise ConfigError(f"ScenarioTree: parameter {n!r} = {float(p0[j])!r} of model "
+                                          f"{model.name!r} is not varied by a multiplier; accepted: parameters "
+                                          "with a finite, non-zero nominal value")
                     scales[i, j] *= f
         return scales
