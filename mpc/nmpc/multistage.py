@@ -29,8 +29,9 @@ controller (`NMPCTracking`, `NMPCPathFollowing`, or any `NMPC` with fixed parame
 Node 0 is shared: every scenario starts from the measured state and the nominal controller's
 controller states (e.g. the path parameter) of scenario 1's shifted plan.
 
-Cost: the QP has S times the nominal variables and rows; the RTI step's QP data and QP grow
-about S-fold (measured against the nominal NMPC in ``bench/multistage.py``).
+Cost: the QP has S times the nominal variables and rows.  Measured in one process against the
+nominal NMPC (``bench/multistage.py``, agile-eight, S = 7, N = 40): 99-112 ms of process CPU per RTI
+step against 12.9-13.3 ms (7.5-8.7x); the compiled QP data take ~10 min of gcc once (cached).
 """
 
 from __future__ import annotations
