@@ -28,6 +28,8 @@ DESCRIPTION = ("Runs many independent cases (closed loops, TOPP or OCP solves, c
                "cases finish; DIR/report.html is the interactive report.")
 #: `singletrack.analysis.compare.CONTROLLERS` and the compared scenarios (copied: --help imports no numerics).
 CONTROLLERS = ("nmpc", "eic", "velocity-field")
+#: `singletrack.analysis.compare.cases.KNOWN_CONTROLLERS`: also accepted by --controllers, not run by default.
+KNOWN_CONTROLLERS = (*CONTROLLERS, "nmpc-multistage")
 SCENARIOS = ("eight-tracking", "eight-path", "agile-eight")
 #: `singletrack.analysis.campaign.PERTURBED` (copied for --help).
 PERTURBED = ("m", "h_b", "tire_stiffness", "delay", "noise")
@@ -58,10 +60,10 @@ def _numbers(option: str, count: int | None = None):
 
 def _controllers(text: str) -> tuple[str, ...]:
     names = tuple(n.strip() for n in text.split(",") if n.strip())
-    bad = [n for n in names if n not in CONTROLLERS]
+    bad = [n for n in names if n not in KNOWN_CONTROLLERS]
     if not names or bad:
         raise argparse.ArgumentTypeError(f"--controllers = {text!r}; accepted: a comma-separated subset of "
-                                         f"{','.join(CONTROLLERS)}")
+                                         f"{','.join(KNOWN_CONTROLLERS)}")
     if len(set(names)) != len(names):
         raise argparse.ArgumentTypeError(f"--controllers = {text!r}; accepted: each controller at most once")
     return names

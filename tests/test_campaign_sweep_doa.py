@@ -270,3 +270,17 @@ def test_cli_copies_match_the_library():
     assert cli_campaign.SWEEP_PARAMETERS == SWEEP_PARAMETERS
     assert cli_campaign.TOPP_PATHS == PATHS and cli_campaign.MANEUVERS == MANEUVERS
     assert cli_campaign.DOA_SYSTEMS == tuple(DOA_SYSTEMS)
+    from singletrack.analysis.compare import CONTROLLERS
+    from singletrack.analysis.compare.cases import KNOWN_CONTROLLERS
+
+    assert cli_campaign.CONTROLLERS == CONTROLLERS and cli_campaign.KNOWN_CONTROLLERS == KNOWN_CONTROLLERS
+
+
+def test_robustness_campaign_accepts_the_multistage_nmpc():
+    """``nmpc-multistage`` (issue 19) is a campaign controller by name; the cases pair it per sample."""
+    from singletrack.analysis.campaign.robustness import robustness_cases
+
+    cases = robustness_cases("eight-tracking", ("nmpc", "nmpc-multistage"), 2, 0, 1.0)
+    assert [c.params["controller"] for c in cases] == ["nmpc", "nmpc-multistage"] * 2
+    with pytest.raises(ConfigError, match="nmpc-multistage"):  # the accepted list names it
+        robustness_cases("eight-tracking", ("pid",), 2, 0, 1.0)

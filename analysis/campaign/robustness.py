@@ -35,7 +35,8 @@ def robustness_cases(scenario: str, controllers, samples: int, seed: int, t_fina
     scenario : str
         A key of `singletrack.analysis.scenarios.SCENARIOS`.
     controllers : sequence of str
-        Of `singletrack.analysis.compare.CONTROLLERS`.
+        Of `singletrack.analysis.compare.cases.KNOWN_CONTROLLERS` (the three compared controllers
+        and ``nmpc-multistage``).
     samples : int
         Perturbed worlds, >= 1.
     seed : int
@@ -54,17 +55,17 @@ def robustness_cases(scenario: str, controllers, samples: int, seed: int, t_fina
         Ordered sample by sample (all controllers of sample 0 first), so a partial campaign
         holds paired runs.
     """
-    from singletrack.analysis.compare import CONTROLLERS
+    from singletrack.analysis.compare.cases import KNOWN_CONTROLLERS
     from singletrack.analysis.scenarios import SCENARIOS
 
     if scenario not in SCENARIOS:
         raise ConfigError(f"scenario = {scenario!r}; accepted: {', '.join(SCENARIOS)}")
     controllers = tuple(controllers)
     if not controllers:
-        raise ConfigError("controllers = (); accepted: one or more of " + ", ".join(CONTROLLERS))
+        raise ConfigError("controllers = (); accepted: one or more of " + ", ".join(KNOWN_CONTROLLERS))
     for c in controllers:
-        if c not in CONTROLLERS:
-            raise ConfigError(f"controller = {c!r}; accepted: {', '.join(CONTROLLERS)}")
+        if c not in KNOWN_CONTROLLERS:
+            raise ConfigError(f"controller = {c!r}; accepted: {', '.join(KNOWN_CONTROLLERS)}")
     if len(set(controllers)) != len(controllers):
         raise ConfigError(f"controllers = {controllers}; accepted: each at most once")
     samples = integer("samples", samples, minimum=1)
