@@ -165,6 +165,8 @@ def plot_lap_tracking(run: LapRun, path: Path | str, curve: str = "agile-eight-l
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from singletrack.analysis.plots import save_figure
+
     ds, ref, m = run.dataset, run.reference, run.metrics
     cv = PATHS[curve]()
     s = np.linspace(0, float(cv.period), 800)
@@ -191,6 +193,6 @@ def plot_lap_tracking(run: LapRun, path: Path | str, curve: str = "agile-eight-l
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)  # atomic: a kill leaves no partial PNG (issue 18)
     plt.close(fig)
     return path

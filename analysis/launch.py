@@ -114,6 +114,8 @@ def plot_launch(run: LapRun, path: Path | str, t_max: float | None = None) -> Pa
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from singletrack.analysis.plots import save_figure
+
     ds, ref = run.dataset, run.reference
     t = ds["time"].values
     T = t[-1] if t_max is None else min(float(t_max), t[-1])
@@ -137,6 +139,6 @@ def plot_launch(run: LapRun, path: Path | str, t_max: float | None = None) -> Pa
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)  # atomic: a kill leaves no partial PNG (issue 18)
     plt.close(fig)
     return path
