@@ -41,7 +41,7 @@ def optimal_entry(metrics: dict) -> dict:
 def run_optimal_scenario(scenario: str, out, seed: int = 0, cache: Path | None = None) -> dict:
     """Run ``scenario`` (one of `OPTIMAL_SCENARIOS`); write ``comparison.json`` and ``report.md`` into ``out``."""
     from singletrack._validate import one_of
-    from singletrack.analysis.io import save_json
+    from singletrack.analysis.io import atomic_path, save_json
     from singletrack.analysis.lap_tracking import optimal_lap, plot_lap_tracking, run_lap_tracking
 
     one_of("scenario", scenario, OPTIMAL_SCENARIOS)
@@ -78,5 +78,6 @@ def run_optimal_scenario(scenario: str, out, seed: int = 0, cache: Path | None =
              f"{entry['max_path_distance_m']:.3f} m (corridor {entry['corridor_m']:.1f} m), "
              f"run to {entry['t_end_s']:.2f} s.",
              "", f"![]({fig.name})", ""]
-    (out / "report.md").write_text("\n".join(lines))
+    with atomic_path(out / "report.md") as tmp:  # issue 18: no partial file after a kill
+        tmp.write_text("\n".join(lines), encoding="utf-8")
     return data
