@@ -192,7 +192,6 @@ def plot_lap_tracking(run: LapRun, path: Path | str, curve: str = "agile-eight-l
     ax[1].legend(fontsize=8)
     fig.tight_layout()
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     save_figure(fig, path, dpi=120)  # atomic: a kill leaves no partial PNG (issue 18)
     plt.close(fig)
     return path

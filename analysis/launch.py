@@ -138,7 +138,6 @@ def plot_launch(run: LapRun, path: Path | str, t_max: float | None = None) -> Pa
     fig.suptitle("eight-path launch from (0, 40) at 0.1 m/s (2.66)")
     fig.tight_layout()
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     save_figure(fig, path, dpi=120)  # atomic: a kill leaves no partial PNG (issue 18)
     plt.close(fig)
     return path
