@@ -30,8 +30,8 @@ from singletrack.analysis.campaign.cases import probe_value
 from singletrack.cli import main
 from singletrack.errors import ConfigError
 
-#: Cases of the kill test: 150 probes of 30 ms each (sleep), about 2.5 s of work on 2 workers, so a
-#: kill at a random moment in the first 1.5 s after the first record lands mid-campaign.
+#: Cases of the kill test: 150 probes of 30 ms each (sleep), about 2.3 s of work on 2 workers; each kill
+#: comes at a random moment within half the fastest time the cases still left can take.
 N_KILL = 150
 KILL_WORK_S = 0.03
 
@@ -77,7 +77,11 @@ def _kill_mid_campaign(script: Path, out: Path, resume: bool, rng: random.Random
             proc.kill()
             pytest.fail("no record within 180 s")
         time.sleep(0.02)
-    time.sleep(rng.uniform(0.0, 1.5))
+    # The 2 workers finish at most 2 probes per KILL_WORK_S (each sleeps that long), so the cases left
+    # cannot all complete within half their fastest possible time: the kill lands mid-campaign whatever
+    # the machine's load (a fixed 1.5 s window let a resume with 70 cases left, 1.05 s, finish first).
+    left = N_KILL - _count(store)
+    time.sleep(rng.uniform(0.0, 0.5 * max(left - 2, 0) * KILL_WORK_S / 2))
     children = psutil.Process(proc.pid).children(recursive=True)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
