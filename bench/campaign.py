@@ -25,6 +25,8 @@ What is measured (all in this process; the runs alternated ``--repeats`` times):
   the share of worker time spent outside the case functions (submission, scheduling, transfer,
   the SQLite commit, idle ends).  Also measured on trivial probe cases (no work): the engine's
   cost per case in ms, the floor of that share.
+* **Order**: each repeat runs every variant once in an order shuffled by ``--seed`` (``variant_orders``
+  in the JSON); ``speedup_of_medians`` pools the repeats (median 1-worker wall / median 2-worker wall).
 * **Cluster settings**: with ``--dask-defaults`` (default on) every repeat also runs 1 and 2 workers
   with dask's default cluster settings (``cluster_config={}``: the worker profiler sampling stacks
   every 10 ms, the nannies' 100 ms memory polls; the previous engine) beside the engine's
@@ -40,6 +42,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import random
 import statistics
 import sys
 import tempfile
@@ -102,6 +105,7 @@ def main(argv=None) -> int:
     ap.add_argument("--cases", type=int, default=40)
     ap.add_argument("--t-final", type=float, default=0.5)
     ap.add_argument("--repeats", type=int, default=1)
+    ap.add_argument("--seed", type=int, default=0, help="seed of the order of the variants in each repeat")
     ap.add_argument("--controllers", default="nmpc,eic")
     ap.add_argument("--nmpc-horizon", type=int, default=20)
     ap.add_argument("--probe-cases", type=int, default=200)
@@ -126,18 +130,23 @@ def main(argv=None) -> int:
               flush=True)
 
     defaults = {1: [], 2: []}  # dask's own cluster settings (profiler at 10 ms, ...): the previous engine
+    # Every repeat runs each variant once, in an order shuffled by --seed: a variant that always ran
+    # first (or right after another) would carry the machine's drift and warm-up as its own effect.
+    variants = [("old", 1), ("lean", 1), ("lean", 2)] + ([("defaults", 1), ("defaults", 2)] if args.dask_defaults else [])
+    rng = random.Random(args.seed)
+    orders = []
     for rep in range(args.repeats):
-        r = _run(closed_loop_case, cases, 1, preload=pre, cache=False)
-        old.append(r)
-        show(rep, r)
-        for w in (1, 2):
-            r = _run(closed_loop_case, cases, w, preload=pre, cache=True)
-            runs[w].append(r)
+        order = rng.sample(variants, len(variants))
+        orders.append([f"{v}-{w}" for v, w in order])
+        for variant, w in order:
+            if variant == "old":
+                r = _run(closed_loop_case, cases, 1, preload=pre, cache=False)
+                old.append(r)
+            else:
+                r = _run(closed_loop_case, cases, w, preload=pre, cache=True,
+                         cluster_config={} if variant == "defaults" else None)
+                (runs if variant == "lean" else defaults)[w].append(r)
             show(rep, r)
-            if args.dask_defaults:
-                r = _run(closed_loop_case, cases, w, preload=pre, cache=True, cluster_config={})
-                defaults[w].append(r)
-                show(rep, r)
     reuse = [a["cases_wall_s"] / b["cases_wall_s"] for a, b in zip(old, runs[1])]
     reuse_cpu = [a["case_cpu_sum_s"] / b["case_cpu_sum_s"] for a, b in zip(old, runs[1])]
     speedups = [a["cases_wall_s"] / b["cases_wall_s"] for a, b in zip(runs[1], runs[2])]
@@ -152,7 +161,18 @@ def main(argv=None) -> int:
                    f"{os.getloadavg()[0]:.1f})",
         "command": " ".join([sys.executable, *sys.argv]),
         "cases": f"{len(cases)} closed loops, {','.join(controllers)} on eight-tracking, t_final {args.t_final} s",
+        "variant_orders": orders,
         "speedup_2_over_1": speedups, "speedup_median": statistics.median(speedups),
+        # pooled over the repeats: the median 1-worker wall over the median 2-worker wall
+        "speedup_of_medians": statistics.median(r["cases_wall_s"] for r in runs[1])
+                              / statistics.median(r["cases_wall_s"] for r in runs[2]),
+        "speedup_of_medians_dask_defaults": (statistics.median(r["cases_wall_s"] for r in defaults[1])
+                                             / statistics.median(r["cases_wall_s"] for r in defaults[2]))
+                                            if args.dask_defaults else None,
+        # the configurations against each other at the same worker count (below 1: lean is faster)
+        "wall_lean_over_defaults": {w: statistics.median(r["cases_wall_s"] for r in runs[w])
+                                       / statistics.median(r["cases_wall_s"] for r in defaults[w])
+                                    for w in (1, 2)} if args.dask_defaults else None,
         # the wall speed-up rescaled by the core share each worker obtained (cores_obtained / workers):
         # what 2 workers would give over 1 if every worker had had a core of its own
         "speedup_per_obtained_core": [(a["cases_wall_s"] / b["cases_wall_s"]) * a["cores_obtained"]
@@ -191,6 +211,10 @@ def main(argv=None) -> int:
               f"case CPU defaults / lean: 1 worker "
               f"{', '.join(f'{x:.3f}' for x in out['case_cpu_defaults_over_lean'][1])}, 2 workers "
               f"{', '.join(f'{x:.3f}' for x in out['case_cpu_defaults_over_lean'][2])}")
+    if args.dask_defaults:
+        print(f"medians over the repeats: speed-up lean {out['speedup_of_medians']:.2f}, dask defaults "
+              f"{out['speedup_of_medians_dask_defaults']:.2f}; wall lean / defaults: 1 worker "
+              f"{out['wall_lean_over_defaults'][1]:.3f}, 2 workers {out['wall_lean_over_defaults'][2]:.3f}")
     print(f"speed-up 2 over 1 worker: {', '.join(f'{s:.2f}' for s in speedups)} (goal >= 1.8); overhead "
           f"1 worker {pct(runs[1])} %, 2 workers {pct(runs[2])} % (goal <= 5 %); wrote {RESULTS / 'campaign.json'}")
     return 0

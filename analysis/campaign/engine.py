@@ -372,7 +372,8 @@ def run_campaign(fn: Callable, cases: Sequence[Case], out: str | Path, *, worker
                             on_record(record)
                     submit_next()
                     advance(record)
-                    writer.write(summary(n_threads, address))
+                    if writer.due():  # the summary queries the store (duplicates): build it only to write it
+                        writer.write(summary(n_threads, address))
             final = summary(n_threads, address)
             writer.write(final, force=True)
     return CampaignResult(out, final, ran)

@@ -36,6 +36,10 @@ class SummaryWriter:
         self.interval_s = float(interval_s)
         self._last = -math.inf
 
+    def due(self) -> bool:
+        """True once ``interval_s`` has passed since the last write (build the summary only then)."""
+        return time.monotonic() - self._last >= self.interval_s
+
     def write(self, summary: dict, *, force: bool = False) -> bool:
         """Write ``summary`` if ``force`` or ``interval_s`` has passed since the last write; True if written."""
         from singletrack.analysis.io import save_json
