@@ -104,9 +104,17 @@ def run(args) -> int:
           f"T = {summary['final_time_s']:.4f} s, "
           f"{summary['iterations']} iterations, {summary['solve_time_s']:.2f} s solve, "
           f"verify position error {summary['verify_max_position_error_m']:.2e} m, "
-          f"roll {summary['verify_max_roll_error_deg']:.2e} deg; baseline {summary['baseline_time_s']} s "
-          f"({summary['baseline_controller']})")
+          f"roll {summary['verify_max_roll_error_deg']:.2e} deg{_baseline_text(summary)}")
     return 0 if res.success else 1
+
+
+def _baseline_text(summary: dict) -> str:
+    """``; baseline T s (controller)`` when a baseline ran, its outcome when it did not finish, else nothing."""
+    if summary.get("baseline_controller") is None:
+        return ""
+    t = summary.get("baseline_time_s")
+    lap = f"{t:.4f} s" if isinstance(t, (int, float)) else "no lap"
+    return f"; baseline {lap} ({summary['baseline_controller']})"
 
 
 def _lap_name(args, ConfigError) -> str:

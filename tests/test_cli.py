@@ -163,3 +163,12 @@ def test_summary_json_of_a_command_without_one_and_a_failed_run(tmp_path, capsys
                    str(tmp_path / "bad")])
     run = json.loads((tmp_path / "bad" / "summary.json").read_text())["run"]
     assert status == 1 and run["exit_status"] == 1 and run["outcome"] == "failed"
+
+
+def test_maneuver_line_names_a_baseline_only_when_one_ran():
+    from singletrack.cli.maneuver import _baseline_text
+
+    assert _baseline_text({"baseline_controller": None, "baseline_time_s": None}) == ""
+    assert _baseline_text({"baseline_controller": "velocity field", "baseline_time_s": 12.3456}) == \
+        "; baseline 12.3456 s (velocity field)"
+    assert _baseline_text({"baseline_controller": "nmpc", "baseline_time_s": None}) == "; baseline no lap (nmpc)"
