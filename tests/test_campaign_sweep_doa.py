@@ -231,7 +231,7 @@ def test_motorcycle_closed_loop_doa_is_registered_and_runs_in_chunks(cluster, tm
     # roll stays exactly 0; rolling outward at 240 deg/s from 59.9 deg passes the 60 deg fall limit
     # within 0.5 ms, faster than any roll torque can reverse it
     XT, ok = entry.classify(system, np.array([[0.0, 0.0], [59.9, 240.0]]), 1.0, entry.dt, entry.tol)
-    assert ok.tolist() == [True, False] and XT[0, 0] == 0.0
+    assert ok.tolist() == [True, False] and XT[0, 0] == 0.0 and XT[0, 1] == 0.0
     out = tmp_path / "doa"
     assert main(["campaign", "doa", "--system", "motorcycle-eic", "--samples", "3", "--chunk", "2", "--seed", "5",
                  "--t-final", "2.0", "--scheduler", cluster.scheduler_address, "--no-progress",
@@ -251,6 +251,8 @@ def test_motorcycle_closed_loop_doa_is_registered_and_runs_in_chunks(cluster, tm
     assert np.array_equal(np.concatenate([g["X0"] for g in got]), X0)
     assert np.concatenate([g["converged"] for g in got]).tolist() == [w["success"] for w in want]
     assert np.allclose(np.concatenate([g["XT"][:, 0] for g in got]), [w["final_roll_deg"] for w in want],
+                       rtol=0, atol=1e-9)
+    assert np.allclose(np.concatenate([g["XT"][:, 1] for g in got]), [w["final_roll_rate_deg_s"] for w in want],
                        rtol=0, atol=1e-9)
     assert s["success_rate"]["motorcycle-eic"]["successes"] == sum(w["success"] for w in want)
     region = json.loads((out / "region.json").read_text())

@@ -145,8 +145,8 @@ class MotorcycleClosedLoop:
 def motorcycle_classifier(system: MotorcycleClosedLoop, X0: np.ndarray, t_final: float, dt: float, tol: float):
     """``(XT, converged)``: one `doa_case` per row of ``X0`` (deg, deg/s), ``tol`` in deg.
 
-    ``XT[:, 0]`` is the final roll (deg); ``XT[:, 1]`` is NaN (`doa_case` does not report the final
-    roll rate).  ``converged`` is `doa_case`'s ``success``.
+    ``XT[:, 0]`` is the final roll (deg), ``XT[:, 1]`` the final roll rate (deg/s); NaN where the run
+    raised.  ``converged`` is `doa_case`'s ``success``.
     """
     from singletrack.analysis.doa.closed_loop import doa_case
 
@@ -157,7 +157,7 @@ def motorcycle_classifier(system: MotorcycleClosedLoop, X0: np.ndarray, t_final:
                       "dphi0_deg_s": float(dphi0), "t_final": t_final, "dt": dt, "tol_deg": tol})
         ok[k] = bool(r["success"])
         if r["final_roll_deg"] is not None:
-            XT[k, 0] = r["final_roll_deg"]
+            XT[k] = r["final_roll_deg"], r["final_roll_rate_deg_s"]
     return XT, ok
 
 

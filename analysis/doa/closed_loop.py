@@ -116,7 +116,7 @@ def doa_case(params: dict, seed: int = 0) -> dict:
     -------
     dict
         ``success`` (bool), ``reason``, ``termination``, ``t_end_s``, ``t_in_s`` (the time from
-        which ``|phi_b| <= tol``; None if never), ``max_roll_deg``, ``final_roll_deg``,
+        which ``|phi_b| <= tol``; None if never), ``max_roll_deg``, ``final_roll_deg``, ``final_roll_rate_deg_s``,
         ``min_normal_load_N``, ``wheel_lift_time_s``, ``wall_time_s`` and the inputs.
     """
     from singletrack.analysis.compare.cases import ACTUATOR_LIMITS
@@ -143,7 +143,8 @@ def doa_case(params: dict, seed: int = 0) -> dict:
     except Exception as exc:  # a solver crash is a failed sample, not a failed campaign
         return {**base, "success": False, "reason": f"exception: {type(exc).__name__}: {exc}"[:200],
                 "termination": "exception", "t_end_s": 0.0, "t_in_s": None, "max_roll_deg": None,
-                "final_roll_deg": None, "min_normal_load_N": None, "wheel_lift_time_s": None,
+                "final_roll_deg": None, "final_roll_rate_deg_s": None, "min_normal_load_N": None,
+                "wheel_lift_time_s": None,
                 "wall_time_s": time.perf_counter() - t0}
     t = ds["time"].values
     roll = np.degrees(ds["phi_b"].values)
@@ -161,5 +162,6 @@ def doa_case(params: dict, seed: int = 0) -> dict:
     else:
         ok, reason = True, "ok"
     return {**base, "success": ok, "reason": reason, "termination": term, "t_end_s": float(t[-1]), "t_in_s": t_in,
-            "max_roll_deg": float(np.nanmax(np.abs(roll))), "final_roll_deg": float(roll[-1]), **loads,
+            "max_roll_deg": float(np.nanmax(np.abs(roll))), "final_roll_deg": float(roll[-1]),
+            "final_roll_rate_deg_s": float(np.degrees(ds["dphi_b"].values[-1])), **loads,
             "wall_time_s": time.perf_counter() - t0}
