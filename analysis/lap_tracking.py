@@ -27,34 +27,47 @@ from singletrack.ocp import paths
 from singletrack.ocp.maneuvers.models import lap_motorcycle
 from singletrack.ocp.maneuvers.options import ManeuverOptions
 
-__all__ = ["optimal_lap", "run_lap_tracking", "lap_metrics", "plot_lap_tracking", "LapRun", "PATHS"]
+__all__ = ["optimal_lap", "run_lap_tracking", "lap_metrics", "plot_lap_tracking", "closed_loop_progress", "LapRun",
+           "PATHS"]
 
 #: The curve of each lap maneuver.
 PATHS = {"agile-eight-laptime": paths.agile_eight_2_67, "eight-laptime": paths.eight_2_66}
 
 
 def optimal_lap(name: str = "agile-eight-laptime", N: int = 40, cache: Path | None = None,
-                **maneuver_options) -> OCPLapReference:
-    """The minimum-time lap ``name`` at ``N`` intervals (`run_maneuver`, no refinement) as a reference.
+                load_margin: float = 0.0, **maneuver_options) -> OCPLapReference:
+    """The minimum-time lap ``name`` at ``N`` intervals (no refinement) as a reference.
 
     ``cache``: an ``.npz`` file read if present, else written after the solve (its name should
-    say the options).  ``maneuver_options``: fields of `ManeuverOptions` (e.g. a tightened
-    ``corridor``, ``phi_max_deg``, ``slip_margin``).  Returns an `OCPLapReference` with the states
-    between the nodes integrated on the OCP's model.
+    say the options).  ``load_margin`` (N): the lap's normal loads bounded below by it
+    (`build_maneuver`'s ``load_margin``; 0, the default, is `run_maneuver`'s lap).
+    ``maneuver_options``: fields of `ManeuverOptions` (e.g. a tightened ``corridor``,
+    ``phi_max_deg``, ``slip_margin``).  Returns an `OCPLapReference` with the states between the
+    nodes integrated on the OCP's model.
     """
+    from dataclasses import replace
+
+    from singletrack.ocp.maneuvers.laps import build_maneuver, time_domain_lap
     from singletrack.ocp.maneuvers.run import run_maneuver
 
     model = lap_motorcycle(ManeuverOptions())
     if cache is not None and Path(cache).exists():
         d = np.load(cache)
         return OCPLapReference(d["t"], d["x"], d["u"], list(d["state_names"]), list(d["control_names"]), model)
-    res = run_maneuver(name, N=N, refine=False, **maneuver_options)
+    if load_margin:
+        opts = replace(ManeuverOptions(), N=N, **maneuver_options)
+        ocp, sm, guess = build_maneuver(name, opts, load_margin=float(load_margin))
+        raw = ocp.solve(opts.solver, {"max_iter": opts.max_iter}, initial_guess=guess, verify=False)
+        res = time_domain_lap(raw, sm, opts, name) if opts.formulation == "spatial" else raw
+    else:
+        res = run_maneuver(name, N=N, refine=False, **maneuver_options)
     if not res.success:
-        raise RuntimeError(f"optimal_lap: {name} at N = {N}: {res.status.value}: {res.message}")
+        raise RuntimeError(f"optimal_lap: {name} at N = {N}, load margin {load_margin:g} N: {res.status.value}: "
+                           f"{res.message}")
     if cache is not None:
         Path(cache).parent.mkdir(parents=True, exist_ok=True)
         np.savez(cache, t=res.t, x=res.x, u=res.u, state_names=res.state_names,
-                 control_names=res.control_names, t_final=res.t_final)
+                 control_names=res.control_names, t_final=res.t_final, load_margin=float(load_margin))
     return OCPLapReference.from_result(res, model)
 
 
@@ -71,7 +84,7 @@ def run_lap_tracking(reference: OCPLapReference, *, noise: bool = True, plant_ti
                      filtered: bool = True, options: NMPCOptions | None = None, problem=None,
                      t_final: float | None = None, seed: int = 0, actuator_limits=None,
                      curve: str = "agile-eight-laptime", corridor: float | None = None,
-                     load_margin: float | None = None) -> LapRun:
+                     load_margin: float | None = None, progress=None) -> LapRun:
     """Run `LapTrackingNMPC` from the lap's start state on the plant, 1.15 laps by default.
 
     Parameters
@@ -92,6 +105,8 @@ def run_lap_tracking(reference: OCPLapReference, *, noise: bool = True, plant_ti
         With ``problem`` None: the soft corridor bound ``|e_n| <= corridor`` (m; the prediction
         model is then the `corridor_model`) and the soft load bounds ``F_z >= load_margin`` (N)
         of `lap_tracking_problem`.
+    progress : callable(str), optional
+        Receives a line at every tenth of the simulated time (`closed_loop_progress`).
     """
     co = CompareOptions()
     plant = tire_set_motorcycle(plant_tire, co)
@@ -112,8 +127,26 @@ def run_lap_tracking(reference: OCPLapReference, *, noise: bool = True, plant_ti
     ds = simulate(plant, ctrl, x0, T, co.dt, control_period=co.control_period,
                   noise=MeasurementNoise.dissertation(plant) if noise else None, seed=seed,
                   actuator_limits=actuator_limits, integrator=IntegratorOptions("rk4", substeps=co.substeps),
-                  stop_when=roll_limit(plant, co.fall_roll_deg))
+                  stop_when=closed_loop_progress(roll_limit(plant, co.fall_roll_deg), T, progress))
     return LapRun(ds, reference, lap_metrics(ds, reference, curve))
+
+
+def closed_loop_progress(stop_when, t_final: float, progress=None, parts: int = 10):
+    """``stop_when`` (a `simulate` stop condition) that also sends ``progress`` a line at each
+    ``t_final / parts`` of simulated time: the simulated and wall times so far."""
+    if progress is None:
+        return stop_when
+    import time
+
+    start, nxt = time.perf_counter(), [t_final / parts]
+
+    def watch(t, x):
+        if t >= nxt[0] - 1e-9:
+            nxt[0] += t_final / parts
+            progress(f"  closed loop t = {t:5.2f} / {t_final:.2f} s ({time.perf_counter() - start:.0f} s wall)")
+        return stop_when(t, x)
+
+    return watch
 
 
 def _signed_distance(curve, X, Y, tau0, period):

@@ -19,12 +19,13 @@ from pathlib import Path
 import numpy as np
 
 from singletrack.analysis.lap_tracking import LapRun, optimal_lap, run_lap_tracking
-from singletrack.mpc.launch import LaunchLapReference, lap_time_at_tau
+from singletrack.mpc.launch import LaunchLapReference, lap_time_at_tau, stable_rk4_substeps
+from singletrack.mpc.nmpc.options import NMPCOptions
 from singletrack.ocp.maneuvers.launch import LaunchOptions, authority_crossing_speed, build_launch, steering_authority
 from singletrack.ocp.maneuvers.models import lap_motorcycle
 from singletrack.ocp.maneuvers.options import ManeuverOptions
 
-__all__ = ["launch_reference", "run_launch", "launch_metrics", "plot_launch", "TAU_JOIN"]
+__all__ = ["launch_reference", "run_launch", "launch_metrics", "plot_launch", "launch_nmpc_options", "TAU_JOIN"]
 
 #: The join: the crossing of the "8" (2.66) at tau = 10, where the lap passes upright (roll 0.10 rad).
 TAU_JOIN = 10.0
@@ -67,12 +68,28 @@ def launch_reference(lap=None, tau_join: float = TAU_JOIN, options: LaunchOption
     return ref
 
 
+def launch_nmpc_options(reference, dt: float = 0.05) -> NMPCOptions:
+    """``reference`` (an `OCPLapReference` that starts slow, e.g. a `LaunchLapReference`): the comparison's
+    NMPC grid (horizon 40, dt 0.05 s, RTI) with the RK4 substeps that keep the
+    prediction stable at the launch's start (`stable_rk4_substeps` at the reference's first state
+    and input: 21 at 0.1 m/s, against the default 4 that diverge below ~2 m/s; `singletrack.mpc.launch`)."""
+    model = lap_motorcycle(ManeuverOptions())
+    x0 = reference.states(0.0)[0, [reference.state_names.index(n) for n in model.state_names]]
+    u0 = reference.controls(0.0)[0, [reference.control_names.index(n) for n in model.control_names]]
+    return NMPCOptions(dt=dt, substeps=stable_rk4_substeps(model, x0, u0, dt))
+
+
 def run_launch(reference: LaunchLapReference, *, t_final: float | None = None, seed: int = 0, noise: bool = True,
-               actuator_limits=None, **kwargs) -> LapRun:
-    """`run_lap_tracking` from the launch's start (0.1 m/s) on (2.66); default one standing lap x 1.1."""
+               actuator_limits=None, options: NMPCOptions | None = None, **kwargs) -> LapRun:
+    """`run_lap_tracking` from the launch's start (0.1 m/s) on (2.66); default one standing lap x 1.1.
+
+    ``options`` default `launch_nmpc_options` (the substeps of a stable prediction at walking pace).
+    """
     T = 1.1 * reference.period if t_final is None else float(t_final)
+    options = options or launch_nmpc_options(reference)
     run = run_lap_tracking(reference, noise=noise, t_final=T, seed=seed, actuator_limits=actuator_limits,
-                           curve="eight-laptime", **kwargs)
+                           curve="eight-laptime", options=options, **kwargs)
+    run.metrics["nmpc_substeps"] = options.substeps
     run.metrics.update(launch_metrics(run.dataset, reference, T))
     return run
 

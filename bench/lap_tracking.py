@@ -29,6 +29,8 @@ def main() -> None:
     ap.add_argument("--load-margin", type=float, default=None, help="soft bound F_fz, F_rz >= this, N")
     ap.add_argument("--ocp", type=float, nargs=3, default=None, metavar=("CORRIDOR", "PHI_MAX_DEG", "SLIP_MARGIN"),
                     help="track the lap OCP solved with these tightened bounds (default: the optimum's 1.5 55 0.9)")
+    ap.add_argument("--ocp-load-margin", type=float, default=0.0,
+                    help="the lap OCP's normal loads >= this, N (0: the optimum's physical bound)")
     ap.add_argument("--corridor", type=float, default=None, help="soft bound |e_n| <= this in the NMPC, m")
     ap.add_argument("--lap", default="agile-eight-laptime", choices=("agile-eight-laptime", "eight-laptime"),
                     help="the lap OCP to track: (2.67) or (2.66)")
@@ -38,12 +40,13 @@ def main() -> None:
 
     c0 = time.process_time()
     stem = "agile_eight" if a.lap == "agile-eight-laptime" else "eight"
+    lm = f"_lm{a.ocp_load_margin:g}" if a.ocp_load_margin else ""
     if a.ocp is None:
-        ref = optimal_lap(a.lap, cache=ROOT / "results" / f"{stem}_ocp_N40.npz")
+        ref = optimal_lap(a.lap, cache=ROOT / "results" / f"{stem}_ocp_N40{lm}.npz", load_margin=a.ocp_load_margin)
     else:
         w, phi, sm = a.ocp
-        ref = optimal_lap(a.lap, cache=ROOT / "results" / f"{stem}_ocp_N40_w{w:g}_phi{phi:g}_sm{sm:g}.npz",
-                          corridor=w, phi_max_deg=phi, slip_margin=sm)
+        ref = optimal_lap(a.lap, cache=ROOT / "results" / f"{stem}_ocp_N40_w{w:g}_phi{phi:g}_sm{sm:g}{lm}.npz",
+                          load_margin=a.ocp_load_margin, corridor=w, phi_max_deg=phi, slip_margin=sm)
     c1 = time.process_time()
     run = run_lap_tracking(ref, noise=not a.no_noise, plant_tire="coupled_smooth" if a.smooth_plant else "coupled",
                            filtered=not a.no_filter, seed=a.seed,
@@ -54,7 +57,7 @@ def main() -> None:
                                   ("_limits", a.limits)) if on) \
         + (f"_margin{a.load_margin:g}" if a.load_margin is not None else "") \
         + (f"_corridor{a.corridor:g}" if a.corridor is not None else "") \
-        + ("_ocp{:g}_{:g}_{:g}".format(*a.ocp) if a.ocp else "") + (f"_seed{a.seed}" if a.seed else "")
+        + ("_ocp{:g}_{:g}_{:g}".format(*a.ocp) if a.ocp else "") + lm + (f"_seed{a.seed}" if a.seed else "")
     tag = ("" if a.lap == "agile-eight-laptime" else "_eight") + tag
     fig = plot_lap_tracking(run, ROOT / "results" / f"lap_tracking{tag}.png", curve=a.lap)
     m = {k: v for k, v in run.metrics.items() if not k.startswith("_")}

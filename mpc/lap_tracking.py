@@ -47,6 +47,16 @@ one noise seed of three.  Tracking the lap re-solved with tightened bounds (corr
 7.988-7.998 s, inside the 1.5 m corridor, without wheel lift.  The optional corridor bound
 (`corridor_model`, ``corridor``) kept the distance inside but did not prevent the fall.
 
+On the eight (2.66) the lap accelerates out of its curves at the wheelie limit (front load 2-35 N
+over long arcs of the optimum and of the tightened lap); a closed loop on the noisy plant tracking
+it lifts the front wheel (3.30 s on the optimum, 11.06 s on the tightened lap), whatever its own
+load bound, because the reference violates that bound.  The lap re-solved with loads >= 250 N
+(`build_maneuver`'s ``load_margin``: the NMPC's own bound, so the reference respects the headroom
+the closed loop keeps) and the corridor 1.4 m (0.1 m for the lateral error: 0.034 m measured beyond
+a 1.5 m lap's edge with the margin alone) laps in 15.182 s; tracking it still lifted the front
+wheel on one seed of three (seed 2, 10.96 s, -74 N with 2.5 cm of tracking error): the applied
+input's load was unbounded (`_path_constraints`).  With that row: no lift.
+
 The prediction model needs no controller states, so `NMPC`'s hooks serve as they are; this module
 adds only the time-indexed reference (`_problem_parameters`) and a plan laid along the OCP lap
 (`_fresh_plan`).
@@ -64,7 +74,7 @@ from singletrack.errors import ConfigError
 from singletrack.models.core import Model
 from singletrack.mpc.nmpc.builder import NMPC
 from singletrack.mpc.nmpc.options import NMPCOptions
-from singletrack.mpc.nmpc.problem import NMPCProblem
+from singletrack.mpc.nmpc.problem import NMPCProblem, Variables
 
 __all__ = ["OCPLapReference", "LapTrackingNMPC", "lap_tracking_problem", "DEFAULT_STATE_WEIGHTS",
            "DEFAULT_INPUT_WEIGHTS", "DEFAULT_INPUT_RATE_WEIGHTS", "TERMINAL_FACTOR", "LOAD_SLACK_WEIGHT",
@@ -295,6 +305,50 @@ class LapTrackingNMPC(NMPC):
     def _problem_parameters(self, t, x, w):
         self._set_time(t)
         return super()._problem_parameters(t, x, w)
+
+    def _path_constraints(self, k, xk, uk, ps=None):
+        """The builder's rows on stages 1..N-1, and on stage 0 the soft bounds on outputs that depend on
+        the input (the normal loads).
+
+        The builder leaves node 0 out (its state is the measurement), but the loads (2.31) depend on
+        the applied input ``u_0`` through the tire forces' accelerations: on the eight's lap at the
+        wheelie limit ``dF_fz / dlambda_rs`` is about -6e4 N (seed 2 at 10.96 s: 0.006 more rear slip
+        than the feed-forward took the front load from +317 N to -74 N within one 0.05 s interval),
+        so without the row the one input that is applied is the one whose load is not bounded.
+        """
+        if k > 0:
+            return super()._path_constraints(k, xk, uk, ps)
+        rows = self._input_dependent_soft()
+        if not rows:
+            return None
+        nu = self.prediction.nu
+        v = Variables(self.prediction, xk, uk[:nu], self._p_symbol(ca.SX(0, 1) if ps is None else ps), "NMPC stage 0")
+        g, lb, ub = [], [], []
+        for j, name, lo, hi in rows:
+            eps = uk[nu + j]
+            if np.isfinite(hi):
+                g.append(v[name] - eps)
+                lb.append(-np.inf)
+                ub.append(hi)
+            if np.isfinite(lo):
+                g.append(v[name] + eps)
+                lb.append(lo)
+                ub.append(np.inf)
+        return ca.vertcat(*g), lb, ub
+
+    def _input_dependent_soft(self) -> list:
+        """``(j, name, lo, hi)`` of the soft bounds on outputs of the prediction model that depend on its inputs."""
+        if not hasattr(self, "_soft0"):
+            pred = self.prediction
+            out = pred.output_function
+            self._soft0 = []
+            if out is not None:
+                x, u, p = ca.SX.sym("x", pred.nx), ca.SX.sym("u", pred.nu), ca.SX.sym("p", pred.n_p)
+                o = out(x=x, u=u, p=p)
+                for j, (name, lo, hi, _w) in enumerate(self.spec.soft):
+                    if name in o and ca.depends_on(o[name], u):
+                        self._soft0.append((j, name, lo, hi))
+        return self._soft0
 
     def _fresh_plan(self, t, x, stale=None):
         """The OCP lap over the horizon from ``t`` (node 0 the measured state)."""

@@ -7,17 +7,54 @@ states and inputs are, for ``0 <= t < T`` (``T`` the launch OCP's final time), t
 passes ``tau_join``) falls at ``T``: ``lap(t - T + t_join)``, periodic from there.  The join is
 continuous in every state (the launch OCP's terminal condition); the inputs jump from the
 launch's last interval to the lap's.
+
+The prediction at walking pace
+------------------------------
+The lateral tire mode of the Ch.2 motorcycle is stiff at low speed: its eigenvalue is about
+``-730 / sqrt(v^2 + v_eps^2)`` 1/s (`NMPCOptions.substeps`), measured -857 1/s at the launch's
+start (0.1 m/s, the OCP's first input), -391 at 1 m/s, -131 at 3.3 m/s.  RK4 is stable on the
+negative real axis for ``|lambda| h <= 2.785``; the comparison's prediction (dt 0.05 s, 4 RK4
+substeps, h = 12.5 ms) has ``|lambda| h = 10.7`` at the start, so the predicted lateral slip
+diverges, the first QPs fail (no noise: "maximum iterations reached" three times, the fallback
+holds the OCP's input) or return a step that lifts the front wheel (with the Sec. 2.6.3 noise:
+``omega_sigma`` 0.21 1/s, ``lambda_rs`` -0.087 against the OCP's 0.003, -0.065, and -1540 N at
+t = 0).  `stable_rk4_substeps` picks the substeps that make the prediction stable at the start.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from singletrack._validate import instance_of, nonnegative
+from singletrack._validate import instance_of, nonnegative, positive
 from singletrack.models.core import Model
 from singletrack.mpc.lap_tracking import OCPLapReference
 
-__all__ = ["LaunchLapReference", "lap_time_at_tau"]
+__all__ = ["LaunchLapReference", "lap_time_at_tau", "stable_rk4_substeps", "RK4_STABILITY_FRACTION"]
+
+#: RK4's stability interval on the negative real axis is |lambda| h <= 2.785; the substeps put the
+#: stiffest eigenvalue at 3/4 of it: the prediction passes through states other than the one evaluated
+#: (the noisy measured state, the plan), and at the boundary itself the mode is barely damped (the
+#: minimum, 16 substeps at the launch's start, gives |lambda| h = 2.68 and an RK4 factor 0.85 per
+#: step where the exact one is 0.07; at 3/4, 21 substeps, 2.04 and 0.35, exact 0.13).
+RK4_STABILITY_FRACTION = 0.75
+RK4_REAL_STABILITY = 2.785
+
+
+def stable_rk4_substeps(model: Model, x, u, dt: float, p=None, fraction: float = RK4_STABILITY_FRACTION) -> int:
+    """RK4 substeps of an interval ``dt`` (s) that keep ``model`` stable at the state ``x`` and input ``u``.
+
+    ``ceil(dt max|eig(df/dx)| / (fraction 2.785))``: the stiffest eigenvalue of the Jacobian at
+    ``fraction`` of RK4's real stability interval (the stiff mode is real: the lateral tire mode).
+    ``x`` shape (nx,), ``u`` shape (nu,) in the model's order; ``p`` the parameters (default the model's).
+    """
+    import casadi as ca
+
+    positive("stable_rk4_substeps.dt", dt, unit="s")
+    p = model.p_default if p is None else p
+    xs = ca.SX.sym("x", model.nx)
+    A = np.asarray(ca.Function("A", [xs], [ca.jacobian(model.f(xs, ca.DM(u), p), xs)])(x), dtype=float)
+    lam = float(np.max(np.abs(np.linalg.eigvals(A))))
+    return max(1, int(np.ceil(float(dt) * lam / (fraction * RK4_REAL_STABILITY))))
 
 
 def lap_time_at_tau(lap: OCPLapReference, tau: float) -> float:

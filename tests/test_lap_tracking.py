@@ -120,3 +120,60 @@ def test_compare_registers_the_ocp_scenarios_with_the_issue_keys():
         from singletrack.analysis.compare.optimal import run_optimal_scenario
 
         run_optimal_scenario("agile-eight", "/nonexistent")
+
+
+def test_load_margin_is_refused_where_it_has_no_meaning():
+    from singletrack.ocp.maneuvers.laps import build_maneuver
+
+    with pytest.raises(ConfigError, match="load_margin"):
+        build_maneuver("eight-laptime", ManeuverOptions(N=8), load_margin=-1.0)
+    with pytest.raises(ConfigError, match="lane-change"):
+        build_maneuver("lane-change", ManeuverOptions(N=8), load_margin=250.0)
+
+
+def test_shortened_eight_lap_on_the_noisy_plant_keeps_both_wheels_down():
+    # The eight-optimal reference (the lap OCP of (2.66) with loads >= 250 N and the corridor 1.4 m,
+    # analysis.compare.optimal.EIGHT_LAP), its first 4 s in closed loop on the exact-tire plant with the
+    # Sec. 2.6.3 noise: the stretch where the lap without the margin lifts the front wheel (3.30 s: it
+    # accelerates out of the first curve at the wheelie limit, front load 2 N in the OCP).
+    from singletrack.analysis.compare.optimal import EIGHT_LAP, LOAD_MARGIN
+    from singletrack.analysis.lap_tracking import optimal_lap, run_lap_tracking
+
+    ref = optimal_lap("eight-laptime", **EIGHT_LAP)
+    model = lap_motorcycle(ManeuverOptions())
+    # the OCP's own loads, re-evaluated from its nodes by the model's output function (2.31): the bound
+    # holds to Ipopt's tolerance (1e-8 on F/(m g), 2.7e-5 N; 1e-3 N is ample) and is active (the lap
+    # rides it: the bound binds at the collocation points, the nodes are the intervals' ends: 251.4 N measured)
+    ix = [ref.state_names.index(n) for n in model.state_names]
+    iu = [ref.control_names.index(n) for n in model.control_names]
+    low = min(min(float(o["F_fz"]), float(o["F_rz"]))
+              for o in (model.output_function(x=ref.x_nodes[k, ix], u=ref.u_nodes[k, iu], p=model.p_default)
+                        for k in range(ref.u_nodes.shape[0])))
+    assert LOAD_MARGIN - 1e-3 <= low < LOAD_MARGIN + 5.0, low
+    run = run_lap_tracking(ref, t_final=4.0, curve="eight-laptime", load_margin=LOAD_MARGIN)
+    m = run.metrics
+    assert m["t_end_s"] == pytest.approx(4.0)  # no fall
+    assert not m["wheel_lift"] and m["min_normal_load_N"] > 0.0, m["min_normal_load_N"]
+    assert m["max_path_distance_m"] <= 1.5  # the optimum's corridor (the reference keeps 1.4 m)
+    assert m["fallbacks"] == 0
+    # on the OCP's schedule: the position at 4 s within 0.5 m of the reference's (2.5 x the Bryson
+    # position unit 0.2 m of the tracking cost)
+    ds = run.dataset
+    xr = ref.states(ds["time"].values[-1])[0]
+    err = np.hypot(ds["X"].values[-1] - xr[ref.state_names.index("X")], ds["Y"].values[-1] - xr[ref.state_names.index("Y")])
+    assert err < 0.5, err
+
+
+def test_closed_loop_progress_reports_each_tenth_and_keeps_the_stop_rule():
+    from singletrack.analysis.lap_tracking import closed_loop_progress
+
+    lines = []
+
+    def fall(t, x):
+        return "fall" if x[0] > 1.0 else None
+
+    watch = closed_loop_progress(fall, 2.0, lines.append)
+    out = [watch(t, np.array([0.0])) for t in np.arange(0.0, 2.0 + 1e-9, 0.005)]  # the plant's 5 ms steps
+    assert len(lines) == 10 and "t =  2.00 / 2.00 s" in lines[-1] and "t =  0.20 / 2.00 s" in lines[0]
+    assert all(o is None for o in out) and watch(2.0, np.array([2.0])) == "fall"
+    assert closed_loop_progress(fall, 2.0, None) is fall

@@ -232,7 +232,7 @@ def run_compare(scenario: str = "all", out: str | os.PathLike = "results/compare
     from singletrack.analysis.io import save_json
 
     if scenario in OPTIMAL_SCENARIOS:  # one controller with an OCP reference (issue 19)
-        return run_optimal_scenario(scenario, out, seed=int(seed))
+        return run_optimal_scenario(scenario, out, seed=int(seed), progress=progress)
     if scenario != "all" and scenario not in COMPARE_SCENARIOS:
         raise ConfigError(f"scenario {scenario!r}; accepted: {', '.join(COMPARE_SCENARIOS)} or 'all'")
     controllers = tuple(controllers)

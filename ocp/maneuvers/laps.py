@@ -82,7 +82,7 @@ import math
 import casadi as ca
 import numpy as np
 
-from singletrack._validate import in_range
+from singletrack._validate import in_range, nonnegative
 from singletrack.errors import ConfigError
 from singletrack.models.core import Model
 from singletrack.ocp.contact_limits import contact_limit_rows, longitudinal_peak, tire_and_steer_rows
@@ -167,8 +167,16 @@ def _slip_bounds(options: ManeuverOptions, base: Model) -> dict:
     return dict(omega_sigma=(-options.steer_rate_max, options.steer_rate_max),
                 lambda_fs=(0.0, lam_sm), lambda_rs=(-lam_sm, lam_sm))
 
-def build_maneuver(name: str, options: ManeuverOptions | None = None, *, tracking_time: float | None = None
-                   ) -> tuple[OCP, Model, InitialGuess]:
+def _with_load_margin(lower: list, load_margin: float, base: Model) -> list:
+    """``lower`` of `tire_and_steer_rows` / `contact_limit_rows` with rows 0, 1 (``F_fz / (m g)``,
+    ``F_rz / (m g)``) raised from 0 to ``load_margin / (m g)``; ``load_margin`` in N (>= 0)."""
+    nonnegative("build_maneuver: load_margin", load_margin, unit="N")
+    P = base.info.params
+    return [float(load_margin) / (float(P.m) * float(P.g))] * 2 + list(lower[2:])
+
+
+def build_maneuver(name: str, options: ManeuverOptions | None = None, *, tracking_time: float | None = None,
+                   load_margin: float = 0.0) -> tuple[OCP, Model, InitialGuess]:
     """The OCP of maneuver ``name``, its model and its default initial guess.
 
     For the laps the model is the spatial one (`singletrack.ocp.spatial.spatial_model`)
@@ -179,6 +187,11 @@ def build_maneuver(name: str, options: ManeuverOptions | None = None, *, trackin
     homotopy phase instead: fixed final time, cost
     ``int (e_n^2 + 0.1 omega_sigma^2) dt`` (m^2 s), same constraints.
     Its solution is dynamically consistent and starts the minimum-time phase.
+
+    ``load_margin`` (N, laps only): the normal loads (2.31) and the dynamic loads of the contact
+    limits bounded below by it instead of 0.  0 (default) is the physical limit the minimum-time
+    lap rides (a wheel unloaded); a closed loop tracking the lap needs headroom
+    (`singletrack.mpc.lap_tracking`, "Which lap to track").
     """
     options = options or ManeuverOptions()
     if options.path_file is not None and name != PATH_FILE_LAP:
@@ -186,11 +199,14 @@ def build_maneuver(name: str, options: ManeuverOptions | None = None, *, trackin
     if name == "lane-change":
         if tracking_time is not None:
             raise ConfigError("build_maneuver: lane-change has no tracking (homotopy) phase")
+        if load_margin:
+            raise ConfigError(f"build_maneuver: load_margin = {load_margin!r} with lane-change; "
+                              "accepted: 0 (laps only)")
         return build_lane_change(options)
     if options.formulation == "spatial":
         if tracking_time is not None:
             raise ConfigError("build_maneuver: the tracking (homotopy) phase needs formulation='time'")
-        return _build_lap_spatial(name, options)
+        return _build_lap_spatial(name, options, load_margin)
     tr = lap_reference(name, options)
     base = lap_motorcycle(options)
     md = augmented_model(base)
@@ -216,10 +232,12 @@ def build_maneuver(name: str, options: ManeuverOptions | None = None, *, trackin
     ocp.add_path_constraint(geometric, [0.0, -w], [0.0, w], name="corridor")
     h = md.output_function
     rows, lo, hi = tire_and_steer_rows(base, options)
+    lo = _with_load_margin(lo, load_margin, base)
     ocp.add_path_constraint(lambda x, u, p: rows(h(x=x, u=u, p=p), x[:base.nx], u[:base.nu], p), lo, hi,
                             name="tire_and_steer")
     if options.contact_limits:
         c_rows, c_lo, c_hi = contact_limit_rows(base)
+        c_lo = _with_load_margin(c_lo, load_margin, base)
         ocp.add_path_constraint(lambda x, u, p: c_rows(x[:base.nx], u[:base.nu], p), c_lo, c_hi,
                                 name="contact_limits")
     ocp.fix_initial(tau=0.0)
@@ -249,7 +267,8 @@ def build_maneuver(name: str, options: ManeuverOptions | None = None, *, trackin
 # a bound, not a modelling choice: it must not be active at the optimum (checked in the tests).
 SPATIAL_HEADING_ERROR_MAX = math.pi / 3
 
-def _build_lap_spatial(name: str, options: ManeuverOptions) -> tuple[OCP, Model, InitialGuess]:
+def _build_lap_spatial(name: str, options: ManeuverOptions, load_margin: float = 0.0
+                       ) -> tuple[OCP, Model, InitialGuess]:
     """Flying lap in curvilinear coordinates: ``min t(tau_end)`` with the mesh uniform in ``tau``.
 
     States ``e_n, e_psi, phi_b, dphi_b, v_rx, v_ry, sigma, t, tau``
@@ -276,6 +295,7 @@ def _build_lap_spatial(name: str, options: ManeuverOptions) -> tuple[OCP, Model,
     ocp.set_control_bounds(**_slip_bounds(options, base))
     h = sm.output_function
     rows, lo, hi = tire_and_steer_rows(base, options)
+    lo = _with_load_margin(lo, load_margin, base)
     zi = sm.x.index
     names = list(base.state_names)
 
@@ -289,6 +309,7 @@ def _build_lap_spatial(name: str, options: ManeuverOptions) -> tuple[OCP, Model,
     ocp.add_path_constraint(physical, lo + [0.5 * options.v_min], hi + [math.inf], name="tire_and_steer")
     if options.contact_limits:
         c_rows, c_lo, c_hi = contact_limit_rows(base)
+        c_lo = _with_load_margin(c_lo, load_margin, base)
         ocp.add_path_constraint(lambda z, u, p: c_rows(x_path(z), u, p), c_lo, c_hi, name="contact_limits")
     ocp.fix_initial(t=0.0, tau=0.0)
     ocp.periodic(*[n for n in sm.state_names if n not in ("t", "tau")])

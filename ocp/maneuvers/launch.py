@@ -44,6 +44,7 @@ import numpy as np
 
 from singletrack._validate import in_range, integer, nonnegative, one_of, positive
 from singletrack.errors import ConfigError
+from singletrack.models.limits import ActuatorLimits
 from singletrack.ocp.contact_limits import contact_limit_rows, longitudinal_peak, tire_and_steer_rows
 from singletrack.ocp.maneuvers.models import (
     LAP_X_SCALE,
@@ -77,9 +78,10 @@ class LaunchOptions:
     v_min : float
         Lower bound on ``v_rx``, m/s (below ``v0``: the optimum may not slow down, but the bound is
         not meant to be active).
-    actuator_limits : mapping or None
-        Extra control bounds ``name -> (lo, hi)`` intersected with the maneuver's (e.g. the
-        comparison's `ACTUATOR_LIMITS` as a dict).
+    actuator_limits : ActuatorLimits or None
+        Extra control bounds intersected with the maneuver's (e.g. the comparison's
+        `ACTUATOR_LIMITS`); a mapping ``name -> (lo, hi)`` is converted to `ActuatorLimits`
+        (immutable and hashable, as a frozen dataclass's field should be).
     maneuver : ManeuverOptions
         The lap OCP's options (tire law, corridor, roll and steer limits, slip margin, contact limits).
     max_iter : int
@@ -97,11 +99,13 @@ class LaunchOptions:
     start_intervals: int = 20
     start_fraction: float = 0.05
     v_min: float = 0.05
-    actuator_limits: dict | None = None
+    actuator_limits: ActuatorLimits | None = None
     maneuver: ManeuverOptions = field(default_factory=ManeuverOptions)
     max_iter: int = 3000
 
     def __post_init__(self) -> None:
+        if self.actuator_limits is not None and not isinstance(self.actuator_limits, ActuatorLimits):
+            object.__setattr__(self, "actuator_limits", ActuatorLimits(self.actuator_limits))
         positive("LaunchOptions.v0", self.v0, unit="m/s")
         positive("LaunchOptions.v_min", self.v_min, unit="m/s")
         if self.v_min > self.v0:
@@ -220,7 +224,7 @@ def build_launch(x_join: dict, options: LaunchOptions | None = None, curve: str 
                          sigma=(-math.tan(steer_max), math.tan(steer_max)))
     lam = mo.slip_margin * longitudinal_peak(base)
     ub = dict(omega_sigma=(-mo.steer_rate_max, mo.steer_rate_max), lambda_fs=(0.0, lam), lambda_rs=(-lam, lam))
-    for k, (lo, hi) in dict(o.actuator_limits or {}).items():
+    for k, lo, hi in (o.actuator_limits.bounds if o.actuator_limits is not None else ()):
         if k not in ub:
             raise ConfigError(f"LaunchOptions.actuator_limits: {k!r}; accepted: {', '.join(ub)}")
         ub[k] = (max(ub[k][0], float(lo)), min(ub[k][1], float(hi)))
