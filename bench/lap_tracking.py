@@ -1,9 +1,12 @@
-"""Closed-loop tracking of the minimum-time lap on agile-eight (issue 19, part 1): lap time, corridor, lift.
+"""Closed-loop tracking of the minimum-time lap on agile-eight or the eight (issue 19, part 1): lap time, corridor, lift.
 
-Usage: ``.venv/bin/python bench/lap_tracking.py [--no-noise] [--smooth-plant] [--no-filter] [--limits]
-[--load-margin N] [--corridor M] [--ocp CORRIDOR PHI_MAX_DEG SLIP_MARGIN] [--seed S]``.
-The goal's run: ``--ocp 1.4 52 0.85 --load-margin 250`` (seeds 0-7); every variant tried, with its
-numbers, is in docs/reproduction.md ("Beyond the dissertation: tracking the minimum-time lap").
+Usage: ``.venv/bin/python bench/lap_tracking.py [--lap agile-eight-laptime|eight-laptime] [--no-noise]
+[--smooth-plant] [--no-filter] [--limits] [--load-margin N] [--ocp-load-margin N] [--corridor M]
+[--ocp CORRIDOR PHI_MAX_DEG SLIP_MARGIN] [--seed S]``.
+The goal's runs: agile-eight ``--ocp 1.4 52 0.85 --load-margin 250``; the eight ``--lap eight-laptime
+--ocp 1.4 55 0.9 --ocp-load-margin 250 --load-margin 250`` (the lap OCP with loads >= 250 N and the
+corridor 1.4 m; seeds 0-7); every variant tried, with its numbers, is in docs/reproduction.md
+("Beyond the dissertation: tracking the minimum-time lap").
 The OCP lap (N = 40, 7.730 s) is cached in results/agile_eight_ocp_N40.npz (gitignored); the metrics go to
 bench/results/lap_tracking*.json and the figure to results/lap_tracking.png.  Timings: CPU time, on a
 2-core machine shared with other jobs.
