@@ -74,16 +74,21 @@ def rockit_case(N: int, solver: str = "ipopt", method: str = "radau") -> dict:
     P = ca.DM(so.p)
     ocp.set_der(X, md.f(X, U, P))
 
+    # A path row that depends on a control is not imposed at t_f (rockit documents include_last="auto" for this,
+    # but 0.6.7 treats the string as True): there rockit evaluates it with the last interval's control, a row on
+    # u_{N-1} and x_N at once, which no stage of FATROP's structure holds ("specified structure of A does not
+    # correspond").  Applied for both solvers, so rockit + Ipopt and rockit + FATROP solve one NLP.
     def box(expr, lo, hi, at=None):
         for i in range(lo.size):
             e = expr[i] if at is None else at(expr[i])
+            last = not ca.depends_on(e, U)
             if lo[i] == hi[i]:
-                ocp.subject_to(e == lo[i])
+                ocp.subject_to(e == lo[i], include_last=last)
                 continue
             if math.isfinite(lo[i]):
-                ocp.subject_to(e >= lo[i])
+                ocp.subject_to(e >= lo[i], include_last=last)
             if math.isfinite(hi[i]):
-                ocp.subject_to(e <= hi[i])
+                ocp.subject_to(e <= hi[i], include_last=last)
 
     box(X, so.x_lo, so.x_hi)
     box(U, so.u_lo, so.u_hi)
@@ -97,10 +102,11 @@ def rockit_case(N: int, solver: str = "ipopt", method: str = "radau") -> dict:
     for c in so._path:
         e = cb(c.fun, X, U, P, ca.DM(0, 1))
         for r in range(c.lower.size):
+            last = not ca.depends_on(e[r], U)
             if math.isfinite(c.lower[r]):
-                ocp.subject_to(e[r] / c.scale[r] >= c.lower[r] / c.scale[r])
+                ocp.subject_to(e[r] / c.scale[r] >= c.lower[r] / c.scale[r], include_last=last)
             if math.isfinite(c.upper[r]):
-                ocp.subject_to(e[r] / c.scale[r] <= c.upper[r] / c.scale[r])
+                ocp.subject_to(e[r] / c.scale[r] <= c.upper[r] / c.scale[r], include_last=last)
     ocp.add_objective(-ocp.at_t0(X[md.x.index("v_rx")]) / 10.0)
     from rockit.sampling_method import UniformGrid
 
@@ -112,7 +118,7 @@ def rockit_case(N: int, solver: str = "ipopt", method: str = "radau") -> dict:
     else:
         ocp.method(DirectCollocation(N=N, degree=3, scheme="radau", **grid))
     if solver == "fatrop":
-        ocp.solver("fatrop", {"print_time": False, "expand": True, "structure_detection": "auto",
+        ocp.solver("fatrop", {"print_time": False, "expand": True, "structure_detection": "auto", **({"debug": True} if __import__("os").environ.get("H15_DEBUG") else {}),
                               "fatrop": {"print_level": 0, "max_iter": 3000}})
     else:
         ocp.solver("ipopt", {"print_time": False, "expand": True,

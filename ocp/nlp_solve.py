@@ -8,7 +8,7 @@ without a rebuild is passed at call time: the variable bounds
 (`singletrack.ocp.stages.variable_bounds`, recomputed from the OCP's bounds
 on every solve), the parameter values (CasADi's ``p``), the initial point
 and the multipliers.  Ipopt's warm-start options
-(``warm_start_init_point`` and its pushes, ``mu_init = 1e-6``) are
+(`WARM_IPOPT`: ``warm_start_init_point``, its pushes, ``mu_init = 1e-6``, the adaptive barrier) are
 construction options, so the first warm re-solve builds a second solver
 (cheap: it reuses the NLP and its derivative Functions) and later ones
 reuse it.
@@ -31,7 +31,13 @@ from singletrack.ocp.stages import build_staged, check_bounds, variable_bounds
 from singletrack.ocp.verification import VerifyOptions, check_result
 from singletrack.status import SolveStatus
 
-__all__ = ["solve_ocp"]
+__all__ = ["solve_ocp", "WARM_IPOPT"]
+
+#: Ipopt options of a warm re-solve (primal and dual start).  ``mu_strategy = "adaptive"``: with the monotone
+#: barrier from mu_init a bound that becomes active takes 16-23 iterations on the lane change, adaptive 8-14
+#: (bench/ocp_parametric.py, issue 15); ``mu_strategy = "monotone"`` in the options restores the old path.
+WARM_IPOPT = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-9, "warm_start_mult_bound_push": 1e-9,
+              "mu_init": 1e-6, "mu_strategy": "adaptive"}
 
 
 def _solver_options(ocp, pc, solver, options, verbose, warm, expand):
@@ -42,8 +48,7 @@ def _solver_options(ocp, pc, solver, options, verbose, warm, expand):
     if solver == "ipopt":
         ipopt = {"print_level": 5 if verbose else 0, "sb": "yes"}
         if warm:
-            ipopt.update(warm_start_init_point="yes", warm_start_bound_push=1e-9,
-                         warm_start_mult_bound_push=1e-9, mu_init=1e-6)
+            ipopt.update(WARM_IPOPT)
         ipopt.update(options)
         opts = {"ipopt": ipopt, "print_time": False, "expand": expand}
         if pc.get("derivatives"):
