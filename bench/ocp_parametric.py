@@ -28,6 +28,9 @@ generates the C source and loads the cached shared object, no gcc):
    * ``fresh``: a new OCP built and solved from the guess (build + solve, cold,
      the default options).
 
+   With ``--chain`` each bound's warm re-solves start from the previous
+   bound's warm solution instead (a sweep of the parameter).
+
 Timed with ``verify=False`` (the CVODES re-simulation costs the same in
 all paths).  Reported per bound: CPU and wall seconds, iterations, whether
 the bound is active at the optimum, ``fresh / warm`` as CPU and wall, and
@@ -39,8 +42,9 @@ recorded beside each run); repeat with ``--repeat``.
 Usage::
 
     python bench/ocp_parametric.py [--fractions 1.05 0.99 0.95 0.9 0.8 0.6] [--repeat 3] [--compile off on]
+                                   [--chain] [--out bench/results/ocp_parametric.json]
 
-writes bench/results/ocp_parametric.json.
+writes bench/results/ocp_parametric.json (or ``--out``).
 """
 
 from __future__ import annotations
@@ -89,7 +93,7 @@ def _distance(a, b, x_scale) -> dict:
             "u": float(np.max(np.abs(a.u - b.u))), "t_final": abs(a.t_final - b.t_final)}
 
 
-def run_config(compile: bool, fractions, repeat: int) -> dict:
+def run_config(compile: bool, fractions, repeat: int, chain: bool = False) -> dict:
     from singletrack.ocp.verification import VerifyOptions, check_result
 
     ocp, md, guess, bw, bc = build()
@@ -101,15 +105,16 @@ def run_config(compile: bool, fractions, repeat: int) -> dict:
     v_star = first["v_entry"]
     print(f"compile={compile}: first solve {first['cpu_s']:.2f} s CPU ({first['iterations']} it), v* = {v_star:.6f} "
           f"m/s, verified {first['verified']}", flush=True)
-    out = {"compile": compile, "first": first, "v_star": v_star, "bounds": []}
+    out = {"compile": compile, "chain": chain, "first": first, "v_star": v_star, "bounds": []}
+    start, start_old = r0, r0
     for f in fractions:
         bound = f * v_star
         reps = []
         for _ in range(repeat):
             load = os.getloadavg()[0]
             ocp.set_value("v_entry_max", bound)
-            rw, warm = timed_solve(ocp, r0, compile)
-            ro, old = timed_solve(ocp, r0, compile, OLD_WARM)
+            rw, warm = timed_solve(ocp, start, compile)
+            ro, old = timed_solve(ocp, start_old, compile, OLD_WARM)
             o2, _, g2, bw2, bc2 = build()
             o2.set_value("v_entry_max", bound)
             rf, fresh = timed_solve(o2, g2, compile)
@@ -120,6 +125,8 @@ def run_config(compile: bool, fractions, repeat: int) -> dict:
                          "ratio_cpu": fresh["total_cpu_s"] / warm["cpu_s"],
                          "ratio_wall": fresh["total_wall_s"] / warm["wall_s"],
                          "ratio_cpu_old": fresh["total_cpu_s"] / old["cpu_s"]})
+        if chain:  # the next bound starts from this bound's solution
+            start, start_old = rw, ro
         active = abs(reps[0]["fresh"]["v_entry"] - bound) <= 1e-6 * bound  # the optimum sits on the bound
         med = {k: statistics.median(r[k] for r in reps) for k in ("ratio_cpu", "ratio_wall", "ratio_cpu_old")}
         entry = {"fraction": f, "bound_m_s": bound, "active": active, "median": med, "repeats": reps}
@@ -141,13 +148,16 @@ def main(argv=None) -> dict:
     ap.add_argument("--fractions", type=float, nargs="+", default=[1.05, 0.99, 0.95, 0.9, 0.8, 0.6])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--compile", choices=("off", "on"), nargs="+", default=["off", "on"])
+    ap.add_argument("--chain", action="store_true",
+                    help="each bound warm-starts from the previous bound's solution (a sweep), not from v*'s")
+    ap.add_argument("--out", type=Path, default=OUT)
     args = ap.parse_args(argv)
     out = {"machine": "2 cores shared with other sessions; CPU-time ratios are the figures to trust",
            "openblas_num_threads": os.environ.get("OPENBLAS_NUM_THREADS"), "configs": []}
     for c in args.compile:
-        out["configs"].append(run_config(c == "on", args.fractions, args.repeat))
-        OUT.parent.mkdir(parents=True, exist_ok=True)
-        OUT.write_text(json.dumps(out, indent=1, default=str))
+        out["configs"].append(run_config(c == "on", args.fractions, args.repeat, args.chain))
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(out, indent=1, default=str))
     return out
 
 

@@ -15,8 +15,22 @@ path rows, the scales, the initial guess and Ipopt's options are the same:
 What differs (rockit's defaults, not ours): rockit imposes path
 constraints and bounds on the control grid (the mesh nodes) only; ours
 also at every collocation point, and the control-dependent rows at each
-interval's end.  So rockit's NLP is a relaxation of ours: its optimum may
-be slightly faster, and the JSON reports both entry speeds.
+interval's end.  At t_f rockit imposes only the rows that do not depend on
+a control (below).  So rockit's NLP is a relaxation of ours: its optimum
+may be slightly faster, and the JSON reports both entry speeds.
+
+rockit + FATROP (``--solver fatrop``, CasADi's FATROP with
+``structure_detection = "auto"``, T localized per interval) runs with
+``--method ms`` once no row couples two stages.  What made CasADi reject it
+before: rockit evaluates a path row "at t_f" with the last interval's
+control, so that row depends on ``u_{N-1}`` and ``x_N`` at once and fits no
+stage ("specified structure of A does not correspond"; the debug matrices
+show exactly those rows against ``u_{N-1}``'s columns).  rockit documents
+``include_last="auto"`` for this (impose at t_f only what does not depend
+on a control) but 0.6.7 treats the string as True, so the bench passes
+``include_last=False`` to each control-dependent row itself.  With
+``DirectCollocation`` the detection still reports "Constraint found
+depending on a state of the previous interval".
 
 Each case runs in this process, in sequence; build + solve wall and CPU
 time are reported (rockit transcribes inside ``solve``, so build + solve is
@@ -25,7 +39,7 @@ to trust.
 
 Usage::
 
-    python bench/ocp_peers.py [--N 40 ...] [--solver ipopt|fatrop] [--compile]
+    python bench/ocp_peers.py [--N 40 ...] [--solver fatrop ipopt] [--ours ipopt|fatrop] [--compile] [--method ms|radau]
 
 writes bench/results/ocp_peers.json.
 """
@@ -35,6 +49,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import time
 from pathlib import Path
 
@@ -58,7 +73,8 @@ def singletrack_case(N: int, solver: str = "ipopt", compile: bool = False, metho
             "entry_speed_m_s": float(res.state("v_rx")[0]), "T_s": res.t_final}
 
 
-def rockit_case(N: int, solver: str = "ipopt", method: str = "radau") -> dict:
+def rockit_case(N: int, solver: str = "ipopt", method: str = "radau", solver_options=None, debug: bool = False) -> dict:
+    """rockit's build + solve of the lane change; ``solver_options`` update FATROP's / Ipopt's own options."""
     import casadi as ca
     from rockit import DirectCollocation, FreeTime, MultipleShooting, Ocp
 
@@ -118,11 +134,11 @@ def rockit_case(N: int, solver: str = "ipopt", method: str = "radau") -> dict:
     else:
         ocp.method(DirectCollocation(N=N, degree=3, scheme="radau", **grid))
     if solver == "fatrop":
-        ocp.solver("fatrop", {"print_time": False, "expand": True, "structure_detection": "auto", **({"debug": True} if __import__("os").environ.get("H15_DEBUG") else {}),
-                              "fatrop": {"print_level": 0, "max_iter": 3000}})
+        ocp.solver("fatrop", {"print_time": False, "expand": True, "structure_detection": "auto", "debug": debug,
+                              "fatrop": {"print_level": 0, "max_iter": 3000, **(solver_options or {})}})
     else:
         ocp.solver("ipopt", {"print_time": False, "expand": True,
-                             "ipopt": {"print_level": 0, "sb": "yes", "max_iter": 3000}})
+                             "ipopt": {"print_level": 0, "sb": "yes", "max_iter": 3000, **(solver_options or {})}})
     # the guess as functions of time (rockit 0.6.7's matrix form fails in DirectCollocation: `kron` undefined)
     tg = (guess.t - guess.t[0]).tolist()
     ug = guess.u if guess.u.shape[0] == len(tg) else np.vstack([guess.u, guess.u[-1:]])
@@ -145,23 +161,37 @@ def rockit_case(N: int, solver: str = "ipopt", method: str = "radau") -> dict:
 def main(argv=None) -> list:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--N", type=int, nargs="+", default=[40])
-    ap.add_argument("--solver", choices=("ipopt", "fatrop"), default="ipopt",
-                    help="rockit's solver (FATROP: CasADi's structure detection, T per interval); singletrack runs "
-                         "its own best, Ipopt on the stage builder")
+    ap.add_argument("--solver", choices=("ipopt", "fatrop"), nargs="+", default=["fatrop"],
+                    help="rockit's solver(s) (FATROP: CasADi's structure detection, T per interval)")
+    ap.add_argument("--ours", choices=("ipopt", "fatrop"), default="ipopt", help="singletrack's solver")
     ap.add_argument("--compile", action="store_true", help="singletrack's stage derivatives compiled to C")
     ap.add_argument("--method", choices=sorted(TRANSCRIPTIONS), default="radau",
                     help="transcription of both: Radau-3 collocation or multiple shooting (RK4, one step)")
+    ap.add_argument("--out", type=Path, default=OUT)
     args = ap.parse_args(argv)
-    rows = []
+    rows, ratios = [], []
     for N in args.N:
-        for fn in (lambda n: singletrack_case(n, "ipopt", args.compile, args.method),
-                   lambda n: rockit_case(n, args.solver, args.method)):
-            row = fn(N)
-            rows.append(row)
-            print(json.dumps(row), flush=True)
-            OUT.parent.mkdir(parents=True, exist_ok=True)
-            OUT.write_text(json.dumps({"machine": "2 shared cores; CPU ratios are the figures to trust",
-                                       "rows": rows}, indent=1))
+        load = os.getloadavg()[0]
+        ours = singletrack_case(N, args.ours, args.compile, args.method)
+        ours["load"] = load
+        rows.append(ours)
+        print(json.dumps(ours), flush=True)
+        for solver in args.solver:
+            load = os.getloadavg()[0]
+            peer = rockit_case(N, solver, args.method)
+            peer["load"] = load
+            rows.append(peer)
+            print(json.dumps(peer)[:2000], flush=True)
+            if peer["status"] == "solved":
+                r = {"N": N, "rockit_solver": solver, "ours": f"{args.ours}{'+C' if args.compile else ''}",
+                     "ratio_cpu": peer["cpu_s"] / ours["cpu_s"], "ratio_wall": peer["wall_s"] / ours["wall_s"],
+                     "entry_speed_difference": abs(peer["entry_speed_m_s"] - ours["entry_speed_m_s"])}
+                ratios.append(r)
+                print(f"N={N}: rockit+{solver} / singletrack+{r['ours']}: {r['ratio_cpu']:.2f}x CPU, "
+                      f"{r['ratio_wall']:.2f}x wall (load {load:.1f})", flush=True)
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            args.out.write_text(json.dumps({"machine": "2 shared cores; CPU ratios are the figures to trust",
+                                            "method": args.method, "rows": rows, "ratios": ratios}, indent=1))
     return rows
 
 
