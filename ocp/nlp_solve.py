@@ -33,9 +33,10 @@ from singletrack.status import SolveStatus
 
 __all__ = ["solve_ocp", "WARM_IPOPT"]
 
-#: Ipopt options of a warm re-solve (primal and dual start).  ``mu_strategy = "adaptive"``: with the monotone
-#: barrier from mu_init a bound that becomes active takes 16-23 iterations on the lane change, adaptive 8-14
-#: (bench/ocp_parametric.py, issue 15); ``mu_strategy = "monotone"`` in the options restores the old path.
+#: Ipopt options of a warm re-solve (primal and dual start).  ``mu_strategy = "adaptive"``: re-solved from the
+#: unconstrained lane change, an entry-speed bound that becomes active took 16-23 iterations with the monotone
+#: barrier from mu_init, 8-14 adaptive (bench/ocp_parametric.py, issue 15); moving a bound that is already active
+#: (``--chain``) the monotone barrier was 1-5 iterations better.  ``mu_strategy = "monotone"`` restores it.
 WARM_IPOPT = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-9, "warm_start_mult_bound_push": 1e-9,
               "mu_init": 1e-6, "mu_strategy": "adaptive"}
 
