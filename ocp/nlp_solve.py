@@ -24,6 +24,7 @@ import numpy as np
 
 from singletrack._validate import one_of
 from singletrack.errors import ConfigError
+from singletrack.ocp.fatrop_oracle import fatrop_oracle
 from singletrack.ocp.mesh import mesh_nodes
 from singletrack.ocp.result import OCPResult, status_from_stats
 from singletrack.ocp.solvers import FATROP_RETURN_FLAGS, SOLVERS, fatrop_option_error
@@ -117,8 +118,13 @@ def solve_ocp(ocp, solver, options, initial_guess, *, warm_start, verbose, feasi
         if isinstance(opts, str):
             return _failed(ocp, pc, w0, pval, solver, opts)
         tb = time.perf_counter()
+        nlp = pc["nlp"]
+        if solver == "fatrop" and compile and pc.get("stage_pieces") is not None:
+            nlp = _fatrop_nlp(ocp, builder, pc)
+            if isinstance(nlp, ca.Function):
+                opts["calc_lam_p"] = False  # the oracle has no parameter derivatives
         try:
-            ocp._solvers[skey] = ca.nlpsol("ocp", solver, pc["nlp"], opts)
+            ocp._solvers[skey] = ca.nlpsol("ocp", solver, nlp, opts)
         except RuntimeError as exc:
             text = str(exc)
             if "option" in text.lower():
@@ -160,6 +166,17 @@ def solve_ocp(ocp, solver, options, initial_guess, *, warm_start, verbose, feasi
         res = replace(res, **check_result(res, ocp.model, ocp.u_scale, vopts))
     ocp._last = res
     return res
+
+
+def _fatrop_nlp(ocp, builder, pc):
+    """FATROP's NLP with the per-stage derivatives (`singletrack.ocp.fatrop_oracle`), built once per OCP.
+
+    The MX NLP itself where no compiler works (FATROP then differentiates it, slower).
+    """
+    okey = ("fatrop_oracle", builder)
+    if okey not in ocp._solvers:
+        ocp._solvers[okey] = fatrop_oracle(pc["stage_pieces"])
+    return ocp._solvers[okey] if ocp._solvers[okey] is not None else pc["nlp"]
 
 
 def _violation(pc, wt, gv) -> float:

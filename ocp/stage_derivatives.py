@@ -22,7 +22,7 @@ import numpy as np
 
 from singletrack.codegen import compile_function
 
-__all__ = ["Piece", "assemble_derivatives", "MAP_PARALLELIZATION"]
+__all__ = ["Piece", "assemble_derivatives", "derivative_expressions", "MAP_PARALLELIZATION"]
 
 #: `casadi.Function.map` parallelization of the per-stage derivative maps: "serial" (default) or
 #: "thread" (``MAP_THREADS`` threads; bench/ocp_scale.py's ``stages-t`` case measures it)
@@ -96,31 +96,39 @@ def _scatter(triplets_r, triplets_c, nr, nc, values):
     return ca.MX(sp, ca.mtimes(A, values))
 
 
-def assemble_derivatives(x: ca.MX, n_g: int, pieces: list[Piece], compile: bool = False, p: ca.MX | None = None
-                         ) -> dict:
-    """Ipopt's ``grad_f``, ``jac_g`` and ``hess_lag`` Functions of the NLP made of ``pieces``.
+def derivative_expressions(x: ca.MX, n_g: int, pieces: list[Piece], compile=False, p: ca.MX | None = None) -> dict:
+    """The NLP's cost, rows and exact derivatives as MX expressions of the pieces' per-stage SX derivatives.
 
-    ``x`` is the NLP variable (n_w,1); ``f = sum of the pieces' q``, ``g[rows] = piece g``.
-    Signatures as CasADi's nlpsol expects: ``grad_f(x, p) -> (f, grad)``,
-    ``jac_g(x, p) -> (g, jac)``, ``hess_lag(x, p, lam_f, lam_g) -> triu(hess)``.
-    With ``compile`` the per-stage functions are C code (`singletrack.codegen.compile_function`,
-    cached on disk; CasADi's virtual machine where no compiler works).  ``p`` is the NLP's
-    parameter symbol (MX, (n_par, 1)) when the pieces' data depend on it (default: none).
+    Parameters as `assemble_derivatives`; ``compile`` may also be a callable ``fn -> Function or None``
+    (a compiler other than `compile_function`, e.g. one that records the shared objects to link:
+    `singletrack.ocp.fatrop_oracle`).  With a compiler, the pieces' own functions (rows and cost) are
+    compiled too.
+
+    Returns
+    -------
+    dict
+        ``x``, ``p``, ``lam_f`` (1,1), ``lam_g`` (n_g,1) (MX symbols) and ``f`` (1,1), ``g`` (n_g,1),
+        ``grad`` (n_w,1), ``jac`` (n_g,n_w), ``hess`` (n_w,n_w, upper triangle of the Lagrangian
+        Hessian ``lam_f f + lam_g' g``).
     """
     n_w = x.numel()
     p = ca.MX.sym("p", 0, 1) if p is None else p
+    comp = (lambda fn: compile_function(fn) or fn) if compile is True else compile
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_g)
     f_total, g_parts, g_rows = 0, [], []
     jr, jc, jv, hr, hc, hv, gr, gv = [], [], [], [], [], [], [], []
     for pc in pieces:
         jf, gf, hf, qf = _derivative_functions(pc)
-        if compile:
-            jf, gf, hf = (compile_function(fn) or fn for fn in (jf, gf, hf))
+        fun = pc.fun
+        if comp:
+            jf, gf, hf = (comp(fn) or fn for fn in (jf, gf, hf))
+            if compile is not True:  # the rows and the cost too (Ipopt's compile=True keeps its nlp_f/nlp_g)
+                fun, qf = (comp(fn) or fn for fn in (fun, qf))
         V = ca.horzcat(*[x[list(cols)] for cols in pc.cols]) if pc.count < 4 else \
             ca.reshape(x[pc.cols.reshape(-1).tolist()], pc.cols.shape[1], pc.count)
         L = ca.reshape(lam_g[pc.rows.reshape(-1).tolist()], pc.rows.shape[1], pc.count) if pc.rows.size \
             else ca.MX(0, pc.count)
-        g, _ = _call(pc.fun, pc, V, [])
+        g, _ = _call(fun, pc, V, [])
         f_total = f_total + ca.sum2(_call(qf, pc, V, []))
         g_parts.append(ca.vec(g))
         g_rows.append(pc.rows.reshape(-1))
@@ -146,11 +154,26 @@ def assemble_derivatives(x: ca.MX, n_g: int, pieces: list[Piece], compile: bool 
     jac = _scatter(jr, jc, n_g, n_w, ca.vertcat(*jv))
     hess = _scatter(hr, hc, n_w, n_w, ca.vertcat(*hv))
     grad = ca.densify(_scatter(gr, [np.zeros(r.size, int) for r in gr], n_w, 1, ca.vertcat(*gv)))
-    g_all = _scatter(g_rows, [np.zeros(r.size, int) for r in g_rows], n_g, 1, ca.vertcat(*g_parts))
-    g_all = ca.densify(g_all)
+    g_all = ca.densify(_scatter(g_rows, [np.zeros(r.size, int) for r in g_rows], n_g, 1, ca.vertcat(*g_parts)))
+    return dict(x=x, p=p, lam_f=lam_f, lam_g=lam_g, f=f_total, g=g_all, grad=grad, jac=jac, hess=hess)
+
+
+def assemble_derivatives(x: ca.MX, n_g: int, pieces: list[Piece], compile: bool = False, p: ca.MX | None = None
+                         ) -> dict:
+    """Ipopt's ``grad_f``, ``jac_g`` and ``hess_lag`` Functions of the NLP made of ``pieces``.
+
+    ``x`` is the NLP variable (n_w,1); ``f = sum of the pieces' q``, ``g[rows] = piece g``.
+    Signatures as CasADi's nlpsol expects: ``grad_f(x, p) -> (f, grad)``,
+    ``jac_g(x, p) -> (g, jac)``, ``hess_lag(x, p, lam_f, lam_g) -> triu(hess)``.
+    With ``compile`` the per-stage functions are C code (`singletrack.codegen.compile_function`,
+    cached on disk; CasADi's virtual machine where no compiler works).  ``p`` is the NLP's
+    parameter symbol (MX, (n_par, 1)) when the pieces' data depend on it (default: none).
+    """
+    e = derivative_expressions(x, n_g, pieces, bool(compile), p)
+    x, p, lam_f, lam_g = e["x"], e["p"], e["lam_f"], e["lam_g"]
     return {
-        "grad_f": ca.Function("nlp_grad_f", [x, p], [f_total, grad], ["x", "p"], ["f", "grad_f_x"]),
-        "jac_g": ca.Function("nlp_jac_g", [x, p], [g_all, jac], ["x", "p"], ["g", "jac_g_x"]),
-        "hess_lag": ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [hess],
+        "grad_f": ca.Function("nlp_grad_f", [x, p], [e["f"], e["grad"]], ["x", "p"], ["f", "grad_f_x"]),
+        "jac_g": ca.Function("nlp_jac_g", [x, p], [e["g"], e["jac"]], ["x", "p"], ["g", "jac_g_x"]),
+        "hess_lag": ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [e["hess"]],
                                 ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]),
     }

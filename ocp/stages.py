@@ -229,10 +229,11 @@ def build_staged(ocp, fractions: np.ndarray | None = None, compile: bool = False
     if ocp._mayer is not None:
         cost = cost + cb(ocp._mayer, x0_ref, X_N, T_N, *p_end)
     n_bnd = int(sum(b.numel() for b in bnd))
-    derivatives = None
+    derivatives = stage_pieces = None
     if gen.is_a("SXFunction"):
-        derivatives = _derivatives(ocp, w, par, P, g.numel(), gen, fin, glo.size, flo.size, dt, dims, n_bnd, nw,
-                                   scheme.n_residual, compile)
+        stage_pieces = _pieces(ocp, P, gen, fin, glo.size, flo.size, dt, dims, n_bnd, nw, scheme.n_residual)
+        derivatives = assemble_derivatives(w, g.numel(), stage_pieces, compile,
+                                           p=par if ocp.params.n_nlp else None)
     ng_gen, ng_fin = glo.size - nxs, flo.size - nxs
     ng_list = [ng_gen] * (N - 1) + [ng_fin] + [n_bnd]
     if nc:
@@ -247,14 +248,17 @@ def build_staged(ocp, fractions: np.ndarray | None = None, compile: bool = False
         lbw=lbw, ubw=ubw, wscale=wscale, lbg=np.concatenate(lbg), ubg=np.concatenate(ubg),
         nx=nx_list, nu=nu_list, ng=ng_list, scheme=scheme, nxs=nxs, nT=nT, nc=nc, nz=nz,
         derivatives=derivatives,
+        # the per-stage pieces of the derivatives (`stage_derivatives.Piece`), for other assemblies (FATROP's)
+        stage_pieces=None if stage_pieces is None else dict(x=w, n_g=g.numel(), pieces=stage_pieces,
+                                                            p=par if ocp.params.n_nlp else None),
     )
     pieces["layout"] = hashlib.sha1(repr((N, ocp.transcription, nx_list, nu_list, ng_list,
                                           md.name)).encode()).hexdigest()[:16]
     return pieces
 
 
-def _derivatives(ocp, w, par, P, n_g, gen, fin, n_gen, n_fin, dt, dims, n_bnd, nw, n_res, compile) -> dict:
-    """Ipopt's derivative functions from per-stage SX derivatives (`stage_derivatives`).
+def _pieces(ocp, P, gen, fin, n_gen, n_fin, dt, dims, n_bnd, nw, n_res) -> list[Piece]:
+    """The NLP as per-stage SX pieces (`stage_derivatives.Piece`): the mapped stage, the last stage, the ends.
 
     ``P`` is the model parameters (DM, (n_p, 1)) or, with OCP parameters, every
     interval's ``[p; q]`` (MX of ``par``, (n_p + n_q, N)), passed as mapped data.
@@ -297,4 +301,4 @@ def _derivatives(ocp, w, par, P, n_g, gen, fin, n_gen, n_fin, dt, dims, n_bnd, n
         ecols = np.concatenate([np.arange(nxs), N * nw + np.arange(nxs)])
         erows = np.concatenate([link, off + np.arange(n_bnd)]).astype(int)
         pieces.append(Piece(fe, ecols[None, :], erows[None, :], const=[P[:, N - 1] if per else P]))
-    return assemble_derivatives(w, n_g, pieces, compile, p=par if ocp.params.n_nlp else None)
+    return pieces
