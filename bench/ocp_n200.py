@@ -61,8 +61,16 @@ CASES = {
     # primal only): a small barrier parameter and small bound pushes keep it, instead of Ipopt's mu_init = 0.1
     "chain-warm": ("kinematic", {"mumps_pivot_order": 0}, (4, 2, 1)),
 }
+#: primal-dual chains (`singletrack.ocp.mesh_warm.doubled_start`: the coarser solution's multipliers mapped onto
+#: the doubled mesh, Ipopt warm_start_init_point) with AMD ordering
+CASES.update({
+    "dual-chain": ("kinematic", {"mumps_pivot_order": 0}, (4, 2, 1)),
+    "dual-chain8": ("kinematic", {"mumps_pivot_order": 0}, (8, 4, 2, 1)),
+    "dual-chain-mumps7": ("kinematic", {}, (4, 2, 1)),  # the same with Ipopt's default ordering
+})
 #: Ipopt options of the finer meshes of a chain, per case (the first mesh uses the case's own options)
-WARM = {"chain-warm": {"mu_init": 1e-4, "bound_push": 1e-8, "bound_frac": 1e-8}}
+WARM = {"chain-warm": {"mu_init": 1e-4, "bound_push": 1e-8, "bound_frac": 1e-8},
+        "dual-chain": {"mu_init": 1e-2}, "dual-chain8": {"mu_init": 1e-2}, "dual-chain-mumps7": {"mu_init": 1e-2}}
 WATCH = ("import resource, subprocess, sys, json\n"
          "try:\n"
          "    r = subprocess.run(sys.argv[2:], timeout=float(sys.argv[1]), capture_output=True, text=True)\n"
@@ -84,19 +92,26 @@ def case(name: str, N: int, max_iter: int) -> dict:
 
     from singletrack.codegen import cache_dir
     from singletrack.ocp.maneuvers import ManeuverOptions, build_maneuver
+    from singletrack.ocp.mesh_warm import doubled_start
+    from singletrack.ocp.nlp_solve import ocp_pieces
 
     guess_kind, ipopt, chain = CASES[name]
     cache_before = _ocp_objects(cache_dir())
     t0, c0 = time.perf_counter(), time.process_time()
     opts = ManeuverOptions(N=N, guess=guess_kind)
-    guess, steps = None, []
+    guess, steps, prev = None, [], None
     for div in chain:
         n = N // div
         ocp, _, g0 = build_maneuver("agile-eight-laptime", replace(opts, N=n))
         extra = WARM.get(name, {}) if guess is not None else {}
+        if name.startswith("dual-") and guess is not None:  # the coarser solution with its multipliers
+            guess = doubled_start(guess, ocp_pieces(prev, "stages", True), ocp, ocp_pieces(ocp, "stages", True))
         res = ocp.solve("ipopt", {"max_iter": max_iter, **ipopt, **extra}, g0 if guess is None else guess,
                         compile=True, verify=False)
-        steps.append(dict(N=n, status=res.status.name, iterations=int(res.iterations), lap_time_s=float(res.cost),
+        prev = ocp
+        steps.append(dict(N=n, status=res.status.name, warm=bool(res.stats.get("warm_start")),
+                          cpu_since_start_s=time.process_time() - c0, load1=os.getloadavg()[0],
+                          iterations=int(res.iterations), lap_time_s=float(res.cost),
                           solve_wall_s=res.solve_time_s, solve_cpu_s=float(res.stats.get("t_proc_solve", 0.0)),
                           hess_cpu_s=res.stats.get("t_proc_nlp_hess_l"), jac_cpu_s=res.stats.get("t_proc_nlp_jac_g")))
         if not res.success:

@@ -137,7 +137,7 @@ def main(argv: list[str]) -> None:
         except (IndexError, json.JSONDecodeError):
             info = {"stdout": "", "rc": w.returncode, "maxrss_mb": float("nan")}
         row = {"case": kind, "N": N, "solver": solver, "rc": info["rc"], "wall_s": wall,
-               "maxrss_mb": info["maxrss_mb"], "cap_s": cap, "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+               "maxrss_mb": info["maxrss_mb"], "cap_s": cap, "load1": os.getloadavg()[0], "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
         lines = [ln for ln in info["stdout"].splitlines() if ln.startswith("{")]
         if lines:
             row.update(json.loads(lines[-1]))

@@ -32,7 +32,15 @@ from singletrack.ocp.stages import build_staged, check_bounds, variable_bounds
 from singletrack.ocp.verification import VerifyOptions, check_result
 from singletrack.status import SolveStatus
 
-__all__ = ["solve_ocp"]
+__all__ = ["solve_ocp", "ocp_pieces"]
+
+
+def ocp_pieces(ocp, builder: str = "stages", compile: bool = False) -> dict:
+    """The NLP pieces of ``ocp`` for ``builder`` (built once and kept in ``ocp._solvers``, as `solve_ocp` does)."""
+    key = ("pieces", builder, bool(compile))
+    if key not in ocp._solvers:
+        ocp._solvers[key] = build_staged(ocp, compile=compile) if builder == "stages" else ocp._build()
+    return ocp._solvers[key]
 
 
 def _solver_options(ocp, pc, solver, options, verbose, warm, expand):
@@ -89,10 +97,7 @@ def solve_ocp(ocp, solver, options, initial_guess, *, warm_start, verbose, feasi
     pval = ocp.params.nlp_value()  # ConfigError naming a parameter without a value
     if builder == "expanded" and len(ocp.params):
         raise ConfigError("solve: builder = 'expanded' with parameters; accepted: builder = 'stages'")
-    key = ("pieces", builder, bool(compile))
-    if key not in ocp._solvers:
-        ocp._solvers[key] = build_staged(ocp, compile=compile) if builder == "stages" else ocp._build()
-    pc = dict(ocp._solvers[key])
+    pc = dict(ocp_pieces(ocp, builder, compile))
     pc["lbw"], pc["ubw"], _ = variable_bounds(ocp, pc["nT"], pc["nc"], pc["nz"])  # the bounds of now
     wscale = pc["wscale"]
     guess = initial_guess
