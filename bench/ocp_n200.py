@@ -67,10 +67,16 @@ CASES.update({
     "dual-chain": ("kinematic", {"mumps_pivot_order": 0}, (4, 2, 1)),
     "dual-chain8": ("kinematic", {"mumps_pivot_order": 0}, (8, 4, 2, 1)),
     "dual-chain-mumps7": ("kinematic", {}, (4, 2, 1)),  # the same with Ipopt's default ordering
+    # FATROP (`singletrack.ocp.fatrop_oracle`: the same compiled per-stage derivatives), the options are
+    # FATROP's; its chain is primal only (FATROP 1.x has no warm_start_init_point)
+    "fatrop": ("kinematic", {}, (1,)),
+    "fatrop-chain": ("kinematic", {}, (4, 2, 1)),
+    "fatrop-chain-mu": ("kinematic", {}, (4, 2, 1)),
 })
 #: Ipopt options of the finer meshes of a chain, per case (the first mesh uses the case's own options)
 WARM = {"chain-warm": {"mu_init": 1e-4, "bound_push": 1e-8, "bound_frac": 1e-8},
-        "dual-chain": {"mu_init": 1e-2}, "dual-chain8": {"mu_init": 1e-2}, "dual-chain-mumps7": {"mu_init": 1e-2}}
+        "dual-chain": {"mu_init": 1e-2}, "dual-chain8": {"mu_init": 1e-2}, "dual-chain-mumps7": {"mu_init": 1e-2},
+        "fatrop-chain-mu": {"mu_init": 1e-2}}
 WATCH = ("import resource, subprocess, sys, json\n"
          "try:\n"
          "    r = subprocess.run(sys.argv[2:], timeout=float(sys.argv[1]), capture_output=True, text=True)\n"
@@ -106,8 +112,9 @@ def case(name: str, N: int, max_iter: int) -> dict:
         extra = WARM.get(name, {}) if guess is not None else {}
         if name.startswith("dual-") and guess is not None:  # the coarser solution with its multipliers
             guess = doubled_start(guess, ocp_pieces(prev, "stages", True), ocp, ocp_pieces(ocp, "stages", True))
-        res = ocp.solve("ipopt", {"max_iter": max_iter, **ipopt, **extra}, g0 if guess is None else guess,
-                        compile=True, verify=False)
+        solver = "fatrop" if name.startswith("fatrop") else "ipopt"
+        res = ocp.solve(solver, {"max_iter": max_iter, **ipopt, **extra}, g0 if guess is None else guess,
+                        compile=True, verify=False, warm_start=solver == "ipopt")
         prev = ocp
         steps.append(dict(N=n, status=res.status.name, warm=bool(res.stats.get("warm_start")),
                           cpu_since_start_s=time.process_time() - c0, load1=os.getloadavg()[0],
