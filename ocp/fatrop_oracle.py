@@ -3,9 +3,11 @@
 CasADi's ``fatrop`` plugin has no ``grad_f``/``jac_g``/``hess_lag`` options
 (Ipopt's, which `singletrack.ocp.nlp_solve` uses to hand Ipopt the per-stage
 derivatives of `singletrack.ocp.stage_derivatives`).  Without them FATROP
-differentiates the mapped MX NLP itself: directional sweeps of the whole map,
-about 20x the cost of the per-stage symbolic Hessian (measured on agile-eight,
-`bench/ocp_fatrop.py`).  What the plugin does honour is an *external* oracle:
+differentiates the mapped MX NLP itself: directional sweeps of the whole map
+(on agile-eight at N = 50 one Hessian took 0.5 s that way, see
+`singletrack.ocp.stage_derivatives`, against ~2.5 ms for the compiled
+per-stage Hessians: ``bench/ocp_scale.py stages-c:50``, 10 iterations,
+``hess_cpu_s`` 0.025 s).  What the plugin does honour is an *external* oracle:
 when the NLP is a `casadi.external` Function, CasADi looks its derivative
 functions up by name in the same shared library (``nlp_f``, ``nlp_g``,
 ``nlp_grad_f``, ``nlp_jac_g``, ``nlp_hess_l``, with FATROP's signatures:

@@ -12,6 +12,12 @@ and the multipliers.  Ipopt's warm-start options
 construction options, so the first warm re-solve builds a second solver
 (cheap: it reuses the NLP and its derivative Functions) and later ones
 reuse it.
+
+Ipopt gets the per-stage derivatives (`singletrack.ocp.stage_derivatives`)
+through its ``grad_f``/``jac_g``/``hess_lag`` options.  CasADi's FATROP
+plugin has no such options: with ``compile=True`` it gets them through an
+external oracle library (`singletrack.ocp.fatrop_oracle`, compiled once per
+mesh); without, FATROP differentiates the mapped MX NLP itself (slower).
 """
 
 from __future__ import annotations
