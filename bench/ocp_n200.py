@@ -76,7 +76,7 @@ CASES.update({
 #: Ipopt options of the finer meshes of a chain, per case (the first mesh uses the case's own options)
 WARM = {"chain-warm": {"mu_init": 1e-4, "bound_push": 1e-8, "bound_frac": 1e-8},
         "dual-chain": {"mu_init": 1e-2}, "dual-chain8": {"mu_init": 1e-2}, "dual-chain-mumps7": {"mu_init": 1e-2},
-        "fatrop-chain-mu": {"mu_init": 1e-2}}
+        "fatrop-chain-mu": {"mu_init": 1e-4}}
 WATCH = ("import resource, subprocess, sys, json\n"
          "try:\n"
          "    r = subprocess.run(sys.argv[2:], timeout=float(sys.argv[1]), capture_output=True, text=True)\n"
