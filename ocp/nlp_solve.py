@@ -12,6 +12,12 @@ and the multipliers.  Ipopt's warm-start options
 construction options, so the first warm re-solve builds a second solver
 (cheap: it reuses the NLP and its derivative Functions) and later ones
 reuse it.
+
+Ipopt gets the per-stage derivatives (`singletrack.ocp.stage_derivatives`)
+through its ``grad_f``/``jac_g``/``hess_lag`` options.  CasADi's FATROP
+plugin has no such options: with ``compile=True`` it gets them through an
+external oracle library (`singletrack.ocp.fatrop_oracle`, compiled once per
+mesh); without, FATROP differentiates the mapped MX NLP itself (slower).
 """
 
 from __future__ import annotations
@@ -24,6 +30,7 @@ import numpy as np
 
 from singletrack._validate import one_of
 from singletrack.errors import ConfigError
+from singletrack.ocp.fatrop_oracle import fatrop_oracle
 from singletrack.ocp.mesh import mesh_nodes
 from singletrack.ocp.result import OCPResult, status_from_stats
 from singletrack.ocp.solvers import FATROP_RETURN_FLAGS, SOLVERS, fatrop_option_error
@@ -31,7 +38,16 @@ from singletrack.ocp.stages import build_staged, check_bounds, variable_bounds
 from singletrack.ocp.verification import VerifyOptions, check_result
 from singletrack.status import SolveStatus
 
-__all__ = ["solve_ocp", "WARM_IPOPT"]
+__all__ = ["solve_ocp", "ocp_pieces", "WARM_IPOPT"]
+
+
+def ocp_pieces(ocp, builder: str = "stages", compile: bool = False) -> dict:
+    """The NLP pieces of ``ocp`` for ``builder`` (built once and kept in ``ocp._solvers``, as `solve_ocp` does)."""
+    key = ("pieces", builder, bool(compile))
+    if key not in ocp._solvers:
+        ocp._solvers[key] = build_staged(ocp, compile=compile) if builder == "stages" else ocp._build()
+    return ocp._solvers[key]
+
 
 #: Ipopt options of a warm re-solve (primal and dual start).  ``mu_strategy = "adaptive"``: re-solved from the
 #: unconstrained lane change, an entry-speed bound that becomes active took 16-23 iterations with the monotone
@@ -94,10 +110,7 @@ def solve_ocp(ocp, solver, options, initial_guess, *, warm_start, verbose, feasi
     pval = ocp.params.nlp_value()  # ConfigError naming a parameter without a value
     if builder == "expanded" and len(ocp.params):
         raise ConfigError("solve: builder = 'expanded' with parameters; accepted: builder = 'stages'")
-    key = ("pieces", builder, bool(compile))
-    if key not in ocp._solvers:
-        ocp._solvers[key] = build_staged(ocp, compile=compile) if builder == "stages" else ocp._build()
-    pc = dict(ocp._solvers[key])
+    pc = dict(ocp_pieces(ocp, builder, compile))
     pc["lbw"], pc["ubw"], _ = variable_bounds(ocp, pc["nT"], pc["nc"], pc["nz"])  # the bounds of now
     wscale = pc["wscale"]
     guess = initial_guess
@@ -123,8 +136,13 @@ def solve_ocp(ocp, solver, options, initial_guess, *, warm_start, verbose, feasi
         if isinstance(opts, str):
             return _failed(ocp, pc, w0, pval, solver, opts)
         tb = time.perf_counter()
+        nlp = pc["nlp"]
+        if solver == "fatrop" and compile and pc.get("stage_pieces") is not None:
+            nlp = _fatrop_nlp(ocp, builder, pc)
+            if isinstance(nlp, ca.Function):
+                opts["calc_lam_p"] = False  # the oracle has no parameter derivatives
         try:
-            ocp._solvers[skey] = ca.nlpsol("ocp", solver, pc["nlp"], opts)
+            ocp._solvers[skey] = ca.nlpsol("ocp", solver, nlp, opts)
         except RuntimeError as exc:
             text = str(exc)
             if "option" in text.lower():
@@ -166,6 +184,17 @@ def solve_ocp(ocp, solver, options, initial_guess, *, warm_start, verbose, feasi
         res = replace(res, **check_result(res, ocp.model, ocp.u_scale, vopts))
     ocp._last = res
     return res
+
+
+def _fatrop_nlp(ocp, builder, pc):
+    """FATROP's NLP with the per-stage derivatives (`singletrack.ocp.fatrop_oracle`), built once per OCP.
+
+    The MX NLP itself where no compiler works (FATROP then differentiates it, slower).
+    """
+    okey = ("fatrop_oracle", builder)
+    if okey not in ocp._solvers:
+        ocp._solvers[okey] = fatrop_oracle(pc["stage_pieces"])
+    return ocp._solvers[okey] if ocp._solvers[okey] is not None else pc["nlp"]
 
 
 def _violation(pc, wt, gv) -> float:
