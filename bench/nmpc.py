@@ -87,15 +87,22 @@ def _stats(v) -> dict:
     return {"median": float(np.median(v)), "p95": float(np.percentile(v, 95)), "max": float(v.max())}
 
 
-def run(name: str, options: NMPCOptions, t_final: float, cls=NMPCTracking) -> dict:
-    """One closed loop of controller class ``cls``; per-step times of the solver call (wall, and CPU of this process), s."""
+def run(name: str, options: NMPCOptions, t_final: float, cls=NMPCTracking, progress: str | None = None) -> dict:
+    """One closed loop of controller class ``cls``; per-step times of the solver call (wall, and CPU of this process), s.
+
+    Prints a line when the build starts and ends and every 50 closed-loop steps (``progress``: the
+    label; default mode/qpsol)."""
     spec = replace(scenarios.SCENARIOS[name], v0=None)
     plant = motorcycle(tire=spec.tire)
     reference = scenarios.scenario_reference(name)
     x0 = scenarios.scenario_initial_state(plant, reference, spec)
     t0 = time.perf_counter()
+    label = progress or f"{options.mode}/{options.qpsol}"
+    print(f"[{time.strftime('%H:%M:%S')}] {label}: building (a first C compile can take minutes under load)",
+          flush=True)
     ctrl = cls(motorcycle(tire=PREDICTION_TIRE.get(spec.tire, spec.tire)), reference, options)
     build = time.perf_counter() - t0
+    print(f"[{time.strftime('%H:%M:%S')}] {label}: built in {build:.1f} s; closed loop of {t_final:g} s", flush=True)
     rec = {"step": [], "step_cpu": [], "qp_data": [], "qp": [], "cpu_qp_data": [], "cpu_qp": [], "points": []}
     pb = ctrl.problem
     solve = "rti_step" if options.mode == "rti" else "solve_nlp"
@@ -104,6 +111,10 @@ def run(name: str, options: NMPCOptions, t_final: float, cls=NMPCTracking) -> di
     def solve_and_record(w, p, *a, **k):
         rec["points"].append((w.copy(), p.copy()))
         out = timed_solve(w, p, *a, **k)
+        n = len(rec["step_cpu"])
+        if n % 50 == 0:
+            print(f"[{time.strftime('%H:%M:%S')}] {label}: {n} steps, cpu median so far "
+                  f"{1e3 * float(np.median(rec['step_cpu'])):.2f} ms", flush=True)
         if "qp_data_time" in out[1]:  # the step's split as rti_step measures it (wall and CPU)
             for k in ("qp_data", "qp"):
                 rec[k].append(out[1][f"{k}_time"])
@@ -236,8 +247,9 @@ def _line(name: str, r: dict) -> str:
             f"{r['termination']} at {r['t_final_s']:.2f} s  build {r['build_s']:.1f} s")
 
 
-def discretization_errors(ctrl, plant, points, substeps=(1, 2, 3, 4), fine: int = 64) -> dict:
-    """One interval's prediction error of RK4 with ``substeps`` against RK4 with ``fine`` substeps.
+def discretization_errors(ctrl, plant, points, substeps=(1, 2, 3, 4), fine: int = 64, radau=(1, 2, 3)) -> dict:
+    """One interval's prediction error of RK4 with ``substeps`` (and of Radau IIA, 2 stages, 1 Newton
+    iteration, with ``radau`` steps: ``radau_<s>_max_error``) against RK4 with ``fine`` substeps.
 
     On the stages (x_k, u_k) of the recorded plans ``points``: the largest |F_s - F_fine| per state
     for each s, beside the model error (the plant's model, its exact tires, at ``fine`` substeps,
@@ -246,9 +258,10 @@ def discretization_errors(ctrl, plant, points, substeps=(1, 2, 3, 4), fine: int 
     """
     import copy
 
-    def F(s, model=None):
+    def F(s, model=None, integrator="rk4"):
         c = copy.copy(ctrl)
-        c.options = replace(ctrl.options, substeps=s)
+        c.options = replace(ctrl.options, substeps=s, integrator=integrator)
+        c._radau_fns = None  # (built for these options)
         if model is not None:
             c.prediction = model
         return c._dynamics().map(ctrl.options.horizon, "serial")
@@ -256,6 +269,8 @@ def discretization_errors(ctrl, plant, points, substeps=(1, 2, 3, 4), fine: int 
     fine_pred, fine_plant = F(fine), F(fine, plant)
     out = {"states": list(ctrl.prediction.state_names), "fine_substeps": fine}
     errs = {s: [] for s in substeps}
+    rerrs = {s: [] for s in radau}
+    radau_F = {s: F(s, integrator="radau") for s in radau}
     model_err = []
     for w, _p in points:
         Xs, Us = pb.split(w)
@@ -263,9 +278,13 @@ def discretization_errors(ctrl, plant, points, substeps=(1, 2, 3, 4), fine: int 
         ref = np.array(fine_pred(X, U))
         for s in substeps:
             errs[s].append(np.max(np.abs(np.array(F(s)(X, U)) - ref), axis=1))
+        for s in radau:
+            rerrs[s].append(np.max(np.abs(np.array(radau_F[s](X, U)) - ref), axis=1))
         model_err.append(np.max(np.abs(np.array(fine_plant(X, U)) - ref), axis=1))
     for s, v in errs.items():
         out[f"rk4_{s}_max_error"] = np.max(v, axis=0).tolist()
+    for s, v in rerrs.items():
+        out[f"radau_{s}_max_error"] = np.max(v, axis=0).tolist()
     out["model_error_max"] = np.max(model_err, axis=0).tolist()
     return out
 
@@ -286,6 +305,9 @@ def goal(args) -> None:
                 "rti_daqp": NMPCOptions(mode="rti", qpsol="daqp-condensed")}
     for ss in args.substeps:
         variants[f"rti_daqp_ss{ss}"] = NMPCOptions(mode="rti", qpsol="daqp-condensed", substeps=ss)
+    for ss in args.radau:  # Radau IIA (2 stages, 1 Newton iteration) with ss steps per interval
+        variants[f"rti_daqp_radau{ss}"] = NMPCOptions(mode="rti", qpsol="daqp-condensed", integrator="radau",
+                                                      substeps=ss)
     classes = {n: cls for n in variants}
     base = "rti_osqp"
     if not path:
@@ -295,7 +317,8 @@ def goal(args) -> None:
         base = "rti_v1"
     reps, last = [], {}
     for rep in range(args.repeats):
-        runs = {n: run(args.scenario, o, args.rti_time, classes[n]) for n, o in variants.items()}
+        runs = {n: run(args.scenario, o, args.rti_time, classes[n], progress=f"repeat {rep} {n}")
+                for n, o in variants.items()}
         for n, r in runs.items():
             print(f"repeat {rep} " + _line(n, r))
         reps.append({n: {k: v for k, v in r.items() if not k.startswith("_")} for n, r in runs.items()})
@@ -340,6 +363,8 @@ def main() -> None:
     ap.add_argument("--v1-commit", default="89e5a33", help="git commit of the first NMPCTracking")
     ap.add_argument("--goal", action="store_true", help="only the speed goal's variants (old path, OSQP, DAQP)")
     ap.add_argument("--substeps", type=int, nargs="*", default=[2], help="--goal: DAQP also with these RK4 substeps")
+    ap.add_argument("--radau", type=int, nargs="*", default=[2],
+                    help="--goal: DAQP also with Radau IIA (2 stages) of these steps per interval")
     args = ap.parse_args()
     if args.goal:
         goal(args)

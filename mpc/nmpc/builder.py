@@ -205,6 +205,8 @@ class NMPC(RecedingHorizonController):
 
     def _dynamics(self) -> ca.Function:
         o, m = self.options, self.prediction
+        if o.integrator == "radau":
+            return self._radau()[0]
         x, u, p = ca.SX.sym("x", m.nx), ca.SX.sym("u", m.nu + self._ns), ca.SX.sym("p", m.n_p)
         scheme = build_interval(TranscriptionOptions(method="multiple-shooting", integrator="rk4",
                                                      substeps=o.substeps), m.f, None, np.ones(m.nx))
@@ -216,12 +218,29 @@ class NMPC(RecedingHorizonController):
         return ca.DM(self._p_now) if self._fixed else p
 
     def _dynamics_jacobian(self) -> ca.Function:
-        """`_dynamics` with its Jacobians by RK4 forward sensitivities (the slacks do not enter)."""
+        """`_dynamics` with its Jacobians by RK4 forward sensitivities (the slacks do not enter);
+        with ``integrator="radau"`` the Radau map's (`_radau`)."""
         o, m = self.options, self.prediction
+        if o.integrator == "radau":
+            return self._radau()[1]
         x, u, p = ca.SX.sym("x", m.nx), ca.SX.sym("u", m.nu + self._ns), ca.SX.sym("p", m.n_p)
         f_aug = ca.Function(f"{m.name}_f_aug", [x, u, p], [m.f(x, u[: m.nu], p)])
         fixed = self._p_now if self._fixed or not m.n_p else None
         return rk4_sensitivities(f_aug, fixed, o.dt, o.substeps, name=f"nmpc_{m.name}_rk4_sens")
+
+    def _radau(self) -> tuple[ca.Function, ca.Function]:
+        """The Radau IIA interval map and the map with its Jacobians (`singletrack.mpc.nmpc.collocation`),
+        built once: the same expression of ``x_next`` in both, slacks not entering."""
+        if getattr(self, "_radau_fns", None) is None:
+            from singletrack.mpc.nmpc.collocation import radau_functions
+            o, m = self.options, self.prediction
+            x, u, p = ca.SX.sym("x", m.nx), ca.SX.sym("u", m.nu + self._ns), ca.SX.sym("p", m.n_p)
+            f_aug = ca.Function(f"{m.name}_f_aug", [x, u, p], [m.f(x, u[: m.nu], p)])
+            fixed = self._p_now if self._fixed or not m.n_p else None
+            step, jac = radau_functions(f_aug, fixed, o.dt, o.substeps, o.collocation_stages, o.newton_iterations,
+                                        name=f"nmpc_{m.name}_radau")
+            self._radau_fns = (step, jac)
+        return self._radau_fns
 
     def _split_q(self, q):
         """``(reference block (n_ref, N+1), u_prev (nu), model parameters (n_p))`` of ``q`` (SX)."""

@@ -169,7 +169,20 @@ class NMPCOptions:
         ``-730/v_rx`` 1/s: -146 at 5 m/s, -42 at 12 m/s), and RK4 is stable only for
         ``|lambda| h < 2.78``; with one step of 0.05 s the prediction diverges below ~13 m/s
         (``|eig(A_d)| = 75`` at 5 m/s, where the exact value is 1.2).  The default 4 (h = 12.5 ms)
-        is stable above ~3.3 m/s.
+        is stable above ~3.3 m/s.  With ``integrator="radau"``: Radau IIA steps per interval.
+    integrator : {"rk4", "radau"}
+        The prediction's interval map (NLP dynamics and RTI sensitivities).  "rk4": ``substeps``
+        explicit RK4 steps (`singletrack.codegen.rk4_sensitivities`).  "radau": ``substeps`` steps
+        of ``collocation_stages``-stage Radau IIA (L-stable), solved by a fixed number of Newton
+        iterations, sensitivities by the implicit function theorem
+        (`singletrack.mpc.nmpc.collocation`).  Measured on eight-tracking (bench/nmpc.py --goal): 2
+        steps of the 2-stage method have a one-interval error (against RK4 with 64 substeps) of
+        2.6e-4 rad/s in the roll rate against 3.1e-4 for 4 RK4 substeps, at 0.69x the CPU time of
+        the mapped stage sensitivities.
+    collocation_stages : int
+        Stages s of ``integrator="radau"`` (order 2s - 1).
+    newton_iterations : int
+        Full Newton iterations per Radau step after the linearly implicit predictor.
     load_constraints : bool
         Constrain the normal loads ``F_fz, F_rz >= 0`` (through the model's output function).
     slip_constraints : bool
@@ -220,6 +233,9 @@ class NMPCOptions:
     qpsol: Literal["hpipm", "osqp", "qrqp", "qpoases", "proxqp", "qpoases-condensed", "daqp-condensed"] = "osqp"
     max_iter: int = 200
     substeps: int = 4
+    integrator: Literal["rk4", "radau"] = "rk4"
+    collocation_stages: int = 2
+    newton_iterations: int = 1
     load_constraints: bool = False
     slip_constraints: bool = True
     warm_start_duals: bool = False
@@ -252,6 +268,9 @@ class NMPCOptions:
                               "accepted: 'auto', 'gauss-newton' (the RTI QP is Gauss-Newton)")
         integer("NMPCOptions.max_iter", self.max_iter, minimum=1)
         integer("NMPCOptions.substeps", self.substeps, minimum=1)
+        one_of("NMPCOptions.integrator", self.integrator, ("rk4", "radau"))
+        integer("NMPCOptions.collocation_stages", self.collocation_stages, minimum=1)
+        integer("NMPCOptions.newton_iterations", self.newton_iterations, minimum=0)
         nonnegative("NMPCOptions.regularization", self.regularization)
         integer("NMPCOptions.init_iterations", self.init_iterations, minimum=0)
         positive("NMPCOptions.qp_tolerance", self.qp_tolerance)

@@ -121,11 +121,17 @@ class RecedingHorizonController:
         return self.n_ref * (self.options.horizon + 1) + self.nu
 
     def _model_interval(self, x, u):
-        """The model's state after one interval dt from ``(x, u)`` (SX): RK4 with `NMPCOptions.substeps`.
+        """The model's state after one interval dt from ``(x, u)`` (SX): RK4 with `NMPCOptions.substeps`
+        (Radau IIA with ``NMPCOptions.integrator="radau"``).
 
         The OCP layer's multiple-shooting interval scheme (`singletrack.ocp.transcription.build_interval`).
         """
         o, m = self.options, self.model
+        if o.integrator == "radau":  # Radau IIA steps (`singletrack.mpc.nmpc.collocation`)
+            from singletrack.mpc.nmpc.collocation import radau_functions
+            step, _ = radau_functions(m.f, self.p, o.dt, o.substeps, o.collocation_stages, o.newton_iterations,
+                                      name=f"nmpc_{m.name}_radau_model")
+            return step(x, u)
         scheme = build_interval(TranscriptionOptions(method="multiple-shooting", integrator="rk4",
                                                      substeps=o.substeps), m.f, None, np.ones(m.nx))
         return scheme.step(x, u, ca.SX(0, 1), o.dt, ca.DM(self.p))[0]
