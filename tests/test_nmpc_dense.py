@@ -139,3 +139,34 @@ def test_failed_dense_qp_is_a_failed_step():
     w[:2] = p[:2]
     w_new, st = dn.rti_step(w, p)
     assert w_new is None and not st["success"], st
+
+
+def test_dense_hessian_not_positive_definite_falls_back_to_the_sparse_qp():
+    """Strongly unstable predicted dynamics (x' = 60 x, one RK4 step of 0.1 s: x grows 1.6e3-fold per
+    interval, 1e64 over N = 20) overflow the condensed Hessian's Cholesky factor (dpotrf fails; the
+    sparse QP is well conditioned: each stage couples only neighbours).  The step must be the sparse
+    QP's, solved by the problem's OSQP, flagged ``sparse_fallback``; against qpOASES on the same
+    sparse QP within 1e-6 (OSQP with polishing at eps 1e-10: its solution is the exact active set's)."""
+    x, u = ca.SX.sym("x", 1), ca.SX.sym("u", 1)
+    f = ca.Function("f", [x, u], [60.0 * x + u])
+    h = 0.1
+    k1 = f(x, u)
+    k2 = f(x + h / 2 * k1, u)
+    k3 = f(x + h / 2 * k2, u)
+    k4 = f(x + h * k3, u)
+    step = ca.Function("F", [x, u], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+    n = 20
+
+    def build(qpsol):
+        return MultipleShootingProblem(step, 1, 1, n, 0, lambda X, U, q: ca.vertcat(*X, *[0.1 * v for v in U]),
+                                       lbu=[-50.0], ubu=[50.0], mode="rti", qpsol=qpsol, qp_tolerance=1e-10,
+                                       regularization=1e-3)
+    dn, ref = build("daqp-condensed"), build("qpoases")
+    p = np.array([0.5])
+    w = np.zeros(dn.nw)
+    w_ref, st_ref = ref.rti_step(w, p)
+    w_dn, st_dn = dn.rti_step(w, p)
+    assert st_ref["success"], st_ref["status"]
+    assert st_dn["success"] and st_dn["sparse_fallback"], st_dn["status"]
+    assert "dpotrf" in st_dn["status"]
+    assert np.max(np.abs(w_dn - w_ref)) < 1e-6

@@ -44,6 +44,19 @@ another 15% of the whole function; DAQP's own factorization of ``Hc`` and ``Ac R
 its 1.44 ms, its iterations (2 median, 37 max) 0.09 ms, hence LAPACK's factor and DAQP on the
 least-distance problem (0.34 ms for DAQP then).  The stage sensitivities (RK4, 4 substeps) remain
 ~2.4 ms of the 3.6: that is why the step is 0.66x and not 0.5x.
+
+Issue 16's fifth session: the products of the recursions skip the column blocks known to be zero
+(``MS_k`` has k nonzero column blocks, ``W_k`` is read on its first k: `_Products` ``blocks``), about
+half the condensing's multiply-adds.  With ``NMPCOptions.integrator="radau"`` (2 Radau IIA steps,
+`singletrack.mpc.nmpc.collocation`) the stage sensitivities cost a third of RK4's.
+
+A condensed Hessian that is not numerically positive definite (``dpotrf`` fails) or a DAQP failure
+re-solves the same QP sparse with the problem's OSQP (``info["sparse_fallback"]``): on the
+path-following NMPC on agile-eight with 4 RK4 substeps the predicted dynamics near 3 m/s are
+unstable (RK4 outside its stability region for the lateral tire mode), the products of the stage
+Jacobians reach ~1e30 over the horizon and ``Hc``'s eigenvalues span -4e11 .. 1e27 (16 failed
+steps and a fall at 2.2 s without the fallback, seed 0); the sparse QP is well conditioned there
+(eigenvalues of ``H`` 2e-3 .. 1.4e4).  With Radau (L-stable) the same run had no failed QP.
 """
 
 from __future__ import annotations
@@ -86,14 +99,24 @@ class _Products:
     def __init__(self, nv: int, nu: int) -> None:
         self.nv, self.nu, self._fns = nv, nu, {}
 
-    def __call__(self, X: ca.MX, Y: ca.MX, transpose: bool = False) -> ca.MX:
+    def __call__(self, X: ca.MX, Y: ca.MX, transpose: bool = False, blocks: int | None = None) -> ca.MX:
+        """``X @ Y`` (``X' @ Y``) on the first ``blocks`` column blocks of ``Y`` (default all), the
+        other columns zero (structurally): the products of columns known to be zero are skipped."""
         sp = X.sparsity()
+        nb = self.nv // self.nu if blocks is None else int(blocks)
+        rows = sp.size2() if transpose else sp.size1()
+        if nb == 0:
+            return ca.MX(rows, self.nv)
         key = (sp.serialize(), Y.size1(), transpose)
         if key not in self._fns:
             xs, ys = ca.SX.sym("x", sp), ca.SX.sym("y", Y.size1(), self.nu)
-            f = ca.Function(f"cond_mul{len(self._fns)}", [xs, ys], [ca.mtimes(xs.T if transpose else xs, ys)])
-            self._fns[key] = f.map(self.nv // self.nu, "serial")
-        return self._fns[key](X, ca.densify(Y))
+            self._fns[key] = (ca.Function(f"cond_mul{len(self._fns)}", [xs, ys],
+                                          [ca.mtimes(xs.T if transpose else xs, ys)]), {})
+        f, maps = self._fns[key]
+        if nb not in maps:
+            maps[nb] = f.map(nb, "serial")
+        out = maps[nb](X, ca.densify(Y[:, : nb * self.nu]))
+        return out if nb * self.nu == self.nv else ca.horzcat(out, ca.MX(rows, self.nv - nb * self.nu))
 
 
 def condensed_qp_function(problem, Wm, Pmx, blocks, cost: ca.Function, stage_rows) -> tuple[ca.Function, dict]:
@@ -140,7 +163,7 @@ def condensed_qp_function(problem, Wm, Pmx, blocks, cost: ca.Function, stage_row
     MS, m = [ca.MX(nx, nv)], [Pmx[:nx] - x0]
     for k in range(N):
         Bk = ca.horzcat(ca.MX(nx, k * nu), B[k], ca.MX(nx, nv - (k + 1) * nu))
-        MS.append(mul(A[k], MS[k]) + Bk if k else ca.densify(Bk))
+        MS.append(mul(A[k], MS[k], blocks=k) + Bk if k else ca.densify(Bk))  # MS_k: k nonzero column blocks
         m.append(ca.mtimes(A[k], m[k]) - gap[:, k])
     m_all = ca.MX(problem.nw, 1)
     m_all[S] = ca.vertcat(*m)
@@ -154,12 +177,12 @@ def condensed_qp_function(problem, Wm, Pmx, blocks, cost: ca.Function, stage_row
         W = mul(Q[N], MSp[N])  # (nx, nv)
         rows = [None] * N
         for j in range(N - 1, -1, -1):
-            L = mul(B[j], W, True)  # (nu, nv); its columns 0..j are row block j's lower part
+            L = mul(B[j], W, True, blocks=j + 1)  # (nu, nv); its columns 0..j are row block j's lower part
             if j:
-                L = L + mul(Sk[j], MSp[j], True)
+                L = L + mul(Sk[j], MSp[j], True, blocks=j)
             rows[j] = ca.horzcat(L[:, : (j + 1) * nu], ca.MX(nu, nv - (j + 1) * nu))
-            if j:
-                W = mul(Q[j], MSp[j]) + mul(A[j], W, True)
+            if j:  # W_j: only its first j column blocks are read (by L_{j-1} and W_{j-1})
+                W = mul(Q[j], MSp[j], blocks=j) + mul(A[j], W, True, blocks=j)
         Lm = ca.vertcat(*rows) + ca.tril(HII)
         Hc = ca.tril(Lm) + ca.tril(Lm, False).T
     else:  # the plain product (any coupling of the nodes)
@@ -183,7 +206,7 @@ def condensed_qp_function(problem, Wm, Pmx, blocks, cost: ca.Function, stage_row
             gk, Cx, Cu = pc_out[k]
             rk = stage_rows[k]
             row = ca.horzcat(ca.MX(rk, k * nu), Cu, ca.MX(rk, nv - (k + 1) * nu))
-            arows.append(mul(Cx, MS[k]) + row if k else row)
+            arows.append(mul(Cx, MS[k], blocks=k) + row if k else row)
             off = gk + ca.mtimes(Cx, m[k])
             lo.append(problem.lbg[r0:r0 + rk] - off)
             up.append(problem.ubg[r0:r0 + rk] - off)
@@ -339,5 +362,17 @@ def rti_step_dense(problem, w: np.ndarray, p: np.ndarray) -> tuple[np.ndarray | 
     t2, c2 = time.perf_counter(), time.process_time()
     ok = d is not None
     info = {"status": st["return_status"], "success": ok, "cost": dq.cost(), "iterations": st["iter_count"],
-            "qp_data_time": t1 - t0, "qp_time": t2 - t1, "qp_data_cpu": c1 - c0, "qp_cpu": c2 - c1}
+            "qp_data_time": t1 - t0, "qp_time": t2 - t1, "qp_data_cpu": c1 - c0, "qp_cpu": c2 - c1,
+            "sparse_fallback": False}
+    if not ok and problem.qp is not None:
+        # the condensed Hessian is not numerically positive definite (dpotrf) when the predicted
+        # dynamics are unstable over the horizon (products of the stage Jacobians ~1e30, measured on
+        # agile-eight with RK4 below ~3 m/s), or DAQP failed: the same QP, sparse, by the problem's
+        # OSQP (flagged; its timings are added to this step's)
+        w_new, sp = type(problem).rti_step(problem, w, p, qp=problem.qp)  # (the class method: not a wrapper)
+        for k in ("qp_data_time", "qp_time", "qp_data_cpu", "qp_cpu"):
+            sp[k] += info[k]
+        sp["status"] = f"{info['status']}; sparse osqp: {sp['status']}"
+        sp["sparse_fallback"] = True
+        return w_new, sp
     return (w + d if ok else None), info

@@ -518,11 +518,24 @@ class MultipleShootingProblem:
         the interval containing each new node; past the horizon the last node and control are held.
         ``delay`` need not be a multiple of dt (control period != dt).
         """
-        Xs, Us = self.split(w)
-        grid = dt * np.arange(self.N + 1)
+        N = self.N
+        if getattr(self, "_node_index", None) is None:  # positions of node k's states and stage k's controls in w
+            ns = self.nx + self.nu
+            self._node_index = np.vstack([k * ns + np.arange(self.nx) for k in range(N + 1)])
+            self._stage_index = np.vstack([k * ns + self.nx + np.arange(self.nu) for k in range(N)])
+        S, C = self._node_index, self._stage_index
+        grid = dt * np.arange(N + 1)
         tn = np.minimum(grid + delay, grid[-1])
-        Xn = np.column_stack([np.interp(tn, grid, Xs[:, j]) for j in range(Xs.shape[1])])
-        idx = np.minimum(np.floor((grid[:-1] + delay) / dt + 1e-9).astype(int), self.N - 1)
-        return self.join(Xn, Us[idx])
+        # np.interp's arithmetic (interval t_j <= t < t_j+1, f_j + (f_j+1 - f_j) / (t_j+1 - t_j) (t - t_j),
+        # f_N at the last node) on all states at once: the same numbers to the bit, without a call per state
+        j = np.minimum(np.searchsorted(grid, tn, side="right") - 1, N - 1)
+        X0 = w[S[j]]
+        Xn = (w[S[j + 1]] - X0) / (grid[j + 1] - grid[j])[:, None] * (tn - grid[j])[:, None] + X0
+        Xn[tn >= grid[-1]] = w[S[N]]
+        idx = np.minimum(np.floor((grid[:-1] + delay) / dt + 1e-9).astype(int), N - 1)
+        out = np.empty_like(w)
+        out[S] = Xn
+        out[C] = w[C[idx]]
+        return out
 
 
