@@ -161,7 +161,9 @@ class NMPCOptions:
         function itself (`singletrack.mpc.nmpc.dense_qp`: no numpy condensing) and solves the dense
         QP with DAQP hot-started (its least-distance form from LAPACK's Cholesky factor); same
         steps as the sparse QP's to rounding (<= 1.2e-8 measured on eight-tracking QPs); backups
-        (``rti_step(qp=...)``) solve the sparse QP.
+        (``rti_step(qp=...)``) solve the sparse QP, and so does the step itself (by OSQP, flagged
+        ``sparse_fallback``) when the condensed Hessian is not numerically positive definite
+        (unstable predicted dynamics over the horizon).
     max_iter : int
         Iteration cap of mode "nlp".
     substeps : int

@@ -16,7 +16,8 @@ A receding-horizon controller keeps a plan ``w = (x_0, u_0, ..., x_N)`` of a
    ``failures``, ``cost`` (NaN without a solution), in mode "rti" the split of the step into
    ``qp_data_time`` and ``qp_time`` (wall, s) and ``qp_data_cpu``, ``qp_cpu`` (process CPU, s),
    ``overhead_time`` (the rest of the `step` call: shift, parameters, info; wall, s; and
-   ``overhead_cpu`` in mode "rti"), plus the subclass's entries.
+   ``overhead_cpu`` in mode "rti"), with ``qpsol="daqp-condensed"`` ``sparse_fallback`` (the
+   condensed QP failed and the sparse QP was solved instead), plus the subclass's entries.
 
 At `reset` the first plan is built by the subclass and, in mode ``"rti"``, refined by up to
 `NMPCOptions.init_iterations` Gauss-Newton steps (the initial-plan loop).
@@ -312,6 +313,8 @@ class RecedingHorizonController:
                 "success": ok, "fallback": not ok, "failures": self.failures,
                 "cost": st["cost"] if ok else float("nan")}
         info.update({k: st[k] for k in ("qp_data_time", "qp_time", "qp_data_cpu", "qp_cpu") if k in st})
+        if o.mode == "rti" and o.qpsol == "daqp-condensed":  # the QP re-solved sparse (`dense_qp.rti_step_dense`)
+            info["sparse_fallback"] = bool(st.get("sparse_fallback", False))
         info.update(self._finish_step(t, x, node0, st))
         # everything of this call but the QP data and the QP (shift, parameters, info), wall and CPU, s
         inner = st.get("qp_data_time", 0.0) + st.get("qp_time", 0.0) if o.mode == "rti" else solve_time
