@@ -308,6 +308,8 @@ def goal(args) -> None:
     for ss in args.radau:  # Radau IIA (2 stages, 1 Newton iteration) with ss steps per interval
         variants[f"rti_daqp_radau{ss}"] = NMPCOptions(mode="rti", qpsol="daqp-condensed", integrator="radau",
                                                       substeps=ss)
+    for n in args.skip:  # e.g. rti_daqp on agile-eight: the path follower's proxqp backup hangs there
+        variants.pop(n, None)
     classes = {n: cls for n in variants}
     base = "rti_osqp"
     if not path:
@@ -363,6 +365,7 @@ def main() -> None:
     ap.add_argument("--v1-commit", default="89e5a33", help="git commit of the first NMPCTracking")
     ap.add_argument("--goal", action="store_true", help="only the speed goal's variants (old path, OSQP, DAQP)")
     ap.add_argument("--substeps", type=int, nargs="*", default=[2], help="--goal: DAQP also with these RK4 substeps")
+    ap.add_argument("--skip", nargs="*", default=[], help="--goal: leave these variants out (e.g. rti_daqp)")
     ap.add_argument("--radau", type=int, nargs="*", default=[2],
                     help="--goal: DAQP also with Radau IIA (2 stages) of these steps per interval")
     args = ap.parse_args()

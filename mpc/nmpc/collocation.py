@@ -30,6 +30,13 @@ the QP, and the NLP's dynamics) is the truncated one, the same arithmetic in bot
 Costs per step: ``1 + s * newton`` model evaluations with Jacobians (against 4 per RK4 substep)
 and ``newton + 1`` solves of order ``s nx`` (`sparse_lu_solve`: elimination on the structural
 nonzeros, written out in SX).
+
+Measured (issue 16, the motorcycle with smooth tires, 20 states of recorded eight-tracking plans,
+bench/nmpc.py ``discretization_errors`` and the mapped 40-stage sensitivities compiled -O3):
+2 steps, 2 stages, 1 Newton iteration: largest one-interval error against RK4 with 64 substeps
+2.6e-4 rad/s in the roll rate (4 RK4 substeps 3.1e-4), 0.60 ms against RK4's 1.82 ms; 1 step of
+2 stages 5.8e-3, 1 step of 3 stages 2.1e-3 (not equal accuracy); more Newton iterations change
+the errors by less than their second digit.
 """
 
 from __future__ import annotations

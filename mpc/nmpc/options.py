@@ -179,8 +179,9 @@ class NMPCOptions:
         iterations, sensitivities by the implicit function theorem
         (`singletrack.mpc.nmpc.collocation`).  Measured on eight-tracking (bench/nmpc.py --goal): 2
         steps of the 2-stage method have a one-interval error (against RK4 with 64 substeps) of
-        2.6e-4 rad/s in the roll rate against 3.1e-4 for 4 RK4 substeps, at 0.69x the CPU time of
-        the mapped stage sensitivities.
+        2.6e-4 rad/s in the roll rate against 3.1e-4 for 4 RK4 substeps, at a third of the CPU time
+        of the mapped stage sensitivities (0.60 against 1.82 ms at N = 40).  Not the default: the
+        default's closed loops are the reference of the other controllers' measurements.
     collocation_stages : int
         Stages s of ``integrator="radau"`` (order 2s - 1).
     newton_iterations : int

@@ -81,6 +81,22 @@ condensing inside the compiled QP-data function, DAQP on the least-distance form
 in 100 steps; one interval's error in the roll rate 0.24 rad/s against 3.1e-4 with 4); 3 give the
 same closed loop (rms 0.0658 m, 0 fallbacks) at 0.59-0.62x, but a 30x larger one-interval error
 (9.4e-3 rad/s in the roll rate), so they are not "equal accuracy" and 4 stay the default.
+
+Issue 16's fifth session (process CPU, OPENBLAS_NUM_THREADS=1, 2 cores at load 12-16):
+``NMPCOptions.integrator="radau"`` (`singletrack.mpc.nmpc.collocation`: 2 Radau IIA steps of 2
+stages, one Newton iteration after a linearly implicit predictor, IFT sensitivities, the Newton
+systems by elimination on their structural nonzeros) has the one-interval error of 4 RK4 substeps
+(against 64: roll rate 2.6e-4 vs 3.1e-4 rad/s, v_ry 2.0e-4 vs 2.4e-4 m/s; positions 2.3e-6 vs
+6.1e-7 m) and its mapped 40-stage sensitivities take 0.60 ms against RK4's 1.82 ms (compiled -O3,
+same process); casadi's dense SX ``solve`` instead of the sparse elimination: 1.43 ms.  The closed
+loop on eight-tracking is the same (rms 0.0658 m, 0 fallbacks) and ``bench/nmpc.py --goal``
+gives the RTI step (QP data + QP) at 0.44 / 0.55 / 0.53x the old path's (``rti_v1``) in three
+repeats (2.1-2.5 ms; DAQP with RK4: 0.73-0.76x).  Tried and not kept: RK4 with each substep's
+Jacobian by casadi's AD on exact sparsity, chained (1.72 against 1.64-1.80 ms: the same); the
+Radau map from the explicit guess ``K = f(x)`` (0.91 ms before the sparse elimination, but
+sensitivities 2.4x further from the fine ones); one 3-stage step (error 2.1e-3 rad/s, not equal
+accuracy); the stage map on 2 threads (``map(N, "thread", 2)`` of the compiled stage: CPU
++5-20 %, wall -30-50 % on the loaded machine, so it does not serve a CPU goal).
 """
 
 from __future__ import annotations
