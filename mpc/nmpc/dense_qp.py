@@ -45,10 +45,13 @@ its 1.44 ms, its iterations (2 median, 37 max) 0.09 ms, hence LAPACK's factor an
 least-distance problem (0.34 ms for DAQP then).  The stage sensitivities (RK4, 4 substeps) remain
 ~2.4 ms of the 3.6: that is why the step is 0.66x and not 0.5x.
 
-Issue 16's fifth session: the products of the recursions skip the column blocks known to be zero
-(``MS_k`` has k nonzero column blocks, ``W_k`` is read on its first k: `_Products` ``blocks``), about
-half the condensing's multiply-adds.  With ``NMPCOptions.integrator="radau"`` (2 Radau IIA steps,
-`singletrack.mpc.nmpc.collocation`) the stage sensitivities cost a third of RK4's.
+Issue 16's fifth session: with ``NMPCOptions.integrator="radau"`` (2 Radau IIA steps,
+`singletrack.mpc.nmpc.collocation`) the stage sensitivities cost a third of RK4's.  Tried and
+reverted: products that skip the column blocks known to be zero (``MS_k`` has k nonzero column
+blocks; a map of k blocks per product, about half the multiply-adds): the same outputs to the bit,
+but the compiled function took 1.60-1.70 against 1.37-1.53 ms (radau, eight-tracking, the same
+150 recorded points, alternated in one process, load ~12): the 40 map lengths and the zero padding
+cost more than the skipped flops.
 
 A condensed Hessian that is not numerically positive definite (``dpotrf`` fails) or a DAQP failure
 re-solves the same QP sparse with the problem's OSQP (``info["sparse_fallback"]``): on the
@@ -99,24 +102,14 @@ class _Products:
     def __init__(self, nv: int, nu: int) -> None:
         self.nv, self.nu, self._fns = nv, nu, {}
 
-    def __call__(self, X: ca.MX, Y: ca.MX, transpose: bool = False, blocks: int | None = None) -> ca.MX:
-        """``X @ Y`` (``X' @ Y``) on the first ``blocks`` column blocks of ``Y`` (default all), the
-        other columns zero (structurally): the products of columns known to be zero are skipped."""
+    def __call__(self, X: ca.MX, Y: ca.MX, transpose: bool = False) -> ca.MX:
         sp = X.sparsity()
-        nb = self.nv // self.nu if blocks is None else int(blocks)
-        rows = sp.size2() if transpose else sp.size1()
-        if nb == 0:
-            return ca.MX(rows, self.nv)
         key = (sp.serialize(), Y.size1(), transpose)
         if key not in self._fns:
             xs, ys = ca.SX.sym("x", sp), ca.SX.sym("y", Y.size1(), self.nu)
-            self._fns[key] = (ca.Function(f"cond_mul{len(self._fns)}", [xs, ys],
-                                          [ca.mtimes(xs.T if transpose else xs, ys)]), {})
-        f, maps = self._fns[key]
-        if nb not in maps:
-            maps[nb] = f.map(nb, "serial")
-        out = maps[nb](X, ca.densify(Y[:, : nb * self.nu]))
-        return out if nb * self.nu == self.nv else ca.horzcat(out, ca.MX(rows, self.nv - nb * self.nu))
+            f = ca.Function(f"cond_mul{len(self._fns)}", [xs, ys], [ca.mtimes(xs.T if transpose else xs, ys)])
+            self._fns[key] = f.map(self.nv // self.nu, "serial")
+        return self._fns[key](X, ca.densify(Y))
 
 
 def condensed_qp_function(problem, Wm, Pmx, blocks, cost: ca.Function, stage_rows) -> tuple[ca.Function, dict]:
@@ -163,7 +156,7 @@ def condensed_qp_function(problem, Wm, Pmx, blocks, cost: ca.Function, stage_row
     MS, m = [ca.MX(nx, nv)], [Pmx[:nx] - x0]
     for k in range(N):
         Bk = ca.horzcat(ca.MX(nx, k * nu), B[k], ca.MX(nx, nv - (k + 1) * nu))
-        MS.append(mul(A[k], MS[k], blocks=k) + Bk if k else ca.densify(Bk))  # MS_k: k nonzero column blocks
+        MS.append(mul(A[k], MS[k]) + Bk if k else ca.densify(Bk))
         m.append(ca.mtimes(A[k], m[k]) - gap[:, k])
     m_all = ca.MX(problem.nw, 1)
     m_all[S] = ca.vertcat(*m)
@@ -177,12 +170,12 @@ def condensed_qp_function(problem, Wm, Pmx, blocks, cost: ca.Function, stage_row
         W = mul(Q[N], MSp[N])  # (nx, nv)
         rows = [None] * N
         for j in range(N - 1, -1, -1):
-            L = mul(B[j], W, True, blocks=j + 1)  # (nu, nv); its columns 0..j are row block j's lower part
+            L = mul(B[j], W, True)  # (nu, nv); its columns 0..j are row block j's lower part
             if j:
-                L = L + mul(Sk[j], MSp[j], True, blocks=j)
+                L = L + mul(Sk[j], MSp[j], True)
             rows[j] = ca.horzcat(L[:, : (j + 1) * nu], ca.MX(nu, nv - (j + 1) * nu))
-            if j:  # W_j: only its first j column blocks are read (by L_{j-1} and W_{j-1})
-                W = mul(Q[j], MSp[j], blocks=j) + mul(A[j], W, True, blocks=j)
+            if j:
+                W = mul(Q[j], MSp[j]) + mul(A[j], W, True)
         Lm = ca.vertcat(*rows) + ca.tril(HII)
         Hc = ca.tril(Lm) + ca.tril(Lm, False).T
     else:  # the plain product (any coupling of the nodes)
@@ -206,7 +199,7 @@ def condensed_qp_function(problem, Wm, Pmx, blocks, cost: ca.Function, stage_row
             gk, Cx, Cu = pc_out[k]
             rk = stage_rows[k]
             row = ca.horzcat(ca.MX(rk, k * nu), Cu, ca.MX(rk, nv - (k + 1) * nu))
-            arows.append(mul(Cx, MS[k], blocks=k) + row if k else row)
+            arows.append(mul(Cx, MS[k]) + row if k else row)
             off = gk + ca.mtimes(Cx, m[k])
             lo.append(problem.lbg[r0:r0 + rk] - off)
             up.append(problem.ubg[r0:r0 + rk] - off)
