@@ -91,7 +91,12 @@ systems by elimination on their structural nonzeros) has the one-interval error 
 same process); casadi's dense SX ``solve`` instead of the sparse elimination: 1.43 ms.  The closed
 loop on eight-tracking is the same (rms 0.0658 m, 0 fallbacks) and ``bench/nmpc.py --goal``
 gives the RTI step (QP data + QP) at 0.44 / 0.55 / 0.53x the old path's (``rti_v1``) in three
-repeats (2.1-2.5 ms; DAQP with RK4: 0.73-0.76x).  Tried and not kept: RK4 with each substep's
+repeats at load 12-14, 0.505 / 0.509 / 0.534x in another run at load 6-11 (2.1-2.6 ms; DAQP with
+RK4: 0.68-0.76x): at the 0.5x goal's edge, not below it in every repeat.  On every `singletrack
+compare` scenario (nominal) the closed loop is today's (rms 0.0203 / 0.0125 / 0.0715 m, 0 fallbacks;
+bench/nmpc_compare.py).  The path follower on agile-eight gains less (0.80-0.83x of OSQP's step):
+its condensed QP has N nu = 240 variables, and the dense QP (Cholesky, LDP transform, DAQP) takes
+3.6 ms there.  Tried and not kept: RK4 with each substep's
 Jacobian by casadi's AD on exact sparsity, chained (1.72 against 1.64-1.80 ms: the same); the
 Radau map from the explicit guess ``K = f(x)`` (0.91 ms before the sparse elimination, but
 sensitivities 2.4x further from the fine ones); one 3-stage step (error 2.1e-3 rad/s, not equal
