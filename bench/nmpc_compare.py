@@ -1,6 +1,6 @@
 """The closed loop of issue 16's QP variants on every `singletrack compare` scenario (nominal + robustness).
 
-    OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/nmpc_compare.py VARIANT [--robustness-t-final 20] [--no-robustness]
+    OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/nmpc_compare.py VARIANT [--robustness-t-final 20] [--no-robustness] [--scenario NAME]
 
 ``VARIANT``: ``osqp`` (today's default: OSQP on the sparse QP, 4 RK4 substeps), ``daqp`` (``qpsol=
 "daqp-condensed"``, 4 RK4 substeps) or ``daqp-radau`` (``daqp-condensed`` with ``integrator="radau"``,
@@ -33,11 +33,13 @@ def main() -> None:
     ap.add_argument("variant", choices=sorted(VARIANTS))
     ap.add_argument("--robustness-t-final", type=float, default=20.0)
     ap.add_argument("--no-robustness", action="store_true", help="nominal runs only")
+    ap.add_argument("--scenario", default="all", help="one compare scenario, or all")
     a = ap.parse_args()
     base = CompareOptions()
     o = replace(base, robustness_t_final=a.robustness_t_final, nmpc=replace(base.nmpc, **VARIANTS[a.variant]))
     t0, c0 = time.perf_counter(), time.process_time()
-    data = run_compare("all", out=f"results/nmpc_compare_{a.variant}", controllers=("nmpc",), options=o,
+    tag = a.variant if a.scenario == "all" else f"{a.variant}_{a.scenario}"
+    data = run_compare(a.scenario, out=f"results/nmpc_compare_{tag}", controllers=("nmpc",), options=o,
                        robustness=not a.no_robustness)
     out = {"variant": a.variant, "nmpc_options": repr(o.nmpc), "wall_s": time.perf_counter() - t0,
            "cpu_s": time.process_time() - c0, "load_average": list(os.getloadavg()), "scenarios": {}}
@@ -51,7 +53,9 @@ def main() -> None:
         print(name, json.dumps({k: m.get(k) for k in ("rms_position_error_m", "max_position_error_m", "fallbacks",
                                                          "robustness_success_rate", "solve_time_median_s")}),
               flush=True)
-    path = Path(__file__).resolve().parent / "results" / f"nmpc_compare_{a.variant}.json"
+    if a.scenario != "all":
+        data = {a.scenario: data}
+    path = Path(__file__).resolve().parent / "results" / f"nmpc_compare_{tag}.json"
     path.parent.mkdir(exist_ok=True)
     path.write_text(json.dumps(out, indent=2, default=str))
     print("wrote", path)
