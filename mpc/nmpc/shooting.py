@@ -94,7 +94,8 @@ gives the RTI step (QP data + QP) at 0.44 / 0.55 / 0.53x the old path's (``rti_v
 repeats at load 12-14, 0.505 / 0.509 / 0.534x in another run at load 6-11 (2.1-2.6 ms; DAQP with
 RK4: 0.68-0.76x): at the 0.5x goal's edge, not below it in every repeat.  On every `singletrack
 compare` scenario (nominal) the closed loop is today's (rms 0.0203 / 0.0125 / 0.0715 m, 0 fallbacks;
-bench/nmpc_compare.py).  The path follower on agile-eight gains less (0.80-0.83x of OSQP's step):
+bench/nmpc_compare.py), and with Radau the robustness set passes 8/8, 8/8, 6/8 as today's.
+The path follower on agile-eight gains less (0.80-0.83x of OSQP's step):
 its condensed QP has N nu = 240 variables, and the dense QP (Cholesky, LDP transform, DAQP) takes
 3.6 ms there.  Tried and not kept: RK4 with each substep's
 Jacobian by casadi's AD on exact sparsity, chained (1.72 against 1.64-1.80 ms: the same); the
