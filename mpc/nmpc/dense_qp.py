@@ -44,6 +44,22 @@ another 15% of the whole function; DAQP's own factorization of ``Hc`` and ``Ac R
 its 1.44 ms, its iterations (2 median, 37 max) 0.09 ms, hence LAPACK's factor and DAQP on the
 least-distance problem (0.34 ms for DAQP then).  The stage sensitivities (RK4, 4 substeps) remain
 ~2.4 ms of the 3.6: that is why the step is 0.66x and not 0.5x.
+
+Issue 16's fifth session: with ``NMPCOptions.integrator="radau"`` (2 Radau IIA steps,
+`singletrack.mpc.nmpc.collocation`) the stage sensitivities cost a third of RK4's.  Tried and
+reverted: products that skip the column blocks known to be zero (``MS_k`` has k nonzero column
+blocks; a map of k blocks per product, about half the multiply-adds): the same outputs to the bit,
+but the compiled function took 1.60-1.70 against 1.37-1.53 ms (radau, eight-tracking, the same
+150 recorded points, alternated in one process, load ~12): the 40 map lengths and the zero padding
+cost more than the skipped flops.
+
+A condensed Hessian that is not numerically positive definite (``dpotrf`` fails) or a DAQP failure
+re-solves the same QP sparse with the problem's OSQP (``info["sparse_fallback"]``): on the
+path-following NMPC on agile-eight with 4 RK4 substeps the predicted dynamics near 3 m/s are
+unstable (RK4 outside its stability region for the lateral tire mode), the products of the stage
+Jacobians reach ~1e30 over the horizon and ``Hc``'s eigenvalues span -4e11 .. 1e27 (16 failed
+steps and a fall at 2.2 s without the fallback, seed 0); the sparse QP is well conditioned there
+(eigenvalues of ``H`` 2e-3 .. 1.4e4).  With Radau (L-stable) the same run had no failed QP.
 """
 
 from __future__ import annotations
@@ -339,5 +355,17 @@ def rti_step_dense(problem, w: np.ndarray, p: np.ndarray) -> tuple[np.ndarray | 
     t2, c2 = time.perf_counter(), time.process_time()
     ok = d is not None
     info = {"status": st["return_status"], "success": ok, "cost": dq.cost(), "iterations": st["iter_count"],
-            "qp_data_time": t1 - t0, "qp_time": t2 - t1, "qp_data_cpu": c1 - c0, "qp_cpu": c2 - c1}
+            "qp_data_time": t1 - t0, "qp_time": t2 - t1, "qp_data_cpu": c1 - c0, "qp_cpu": c2 - c1,
+            "sparse_fallback": False}
+    if not ok and problem.qp is not None:
+        # the condensed Hessian is not numerically positive definite (dpotrf) when the predicted
+        # dynamics are unstable over the horizon (products of the stage Jacobians ~1e30, measured on
+        # agile-eight with RK4 below ~3 m/s), or DAQP failed: the same QP, sparse, by the problem's
+        # OSQP (flagged; its timings are added to this step's)
+        w_new, sp = type(problem).rti_step(problem, w, p, qp=problem.qp)  # (the class method: not a wrapper)
+        for k in ("qp_data_time", "qp_time", "qp_data_cpu", "qp_cpu"):
+            sp[k] += info[k]
+        sp["status"] = f"{info['status']}; sparse osqp: {sp['status']}"
+        sp["sparse_fallback"] = True
+        return w_new, sp
     return (w + d if ok else None), info

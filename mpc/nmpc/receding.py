@@ -16,7 +16,8 @@ A receding-horizon controller keeps a plan ``w = (x_0, u_0, ..., x_N)`` of a
    ``failures``, ``cost`` (NaN without a solution), in mode "rti" the split of the step into
    ``qp_data_time`` and ``qp_time`` (wall, s) and ``qp_data_cpu``, ``qp_cpu`` (process CPU, s),
    ``overhead_time`` (the rest of the `step` call: shift, parameters, info; wall, s; and
-   ``overhead_cpu`` in mode "rti"), plus the subclass's entries.
+   ``overhead_cpu`` in mode "rti"), with ``qpsol="daqp-condensed"`` ``sparse_fallback`` (the
+   condensed QP failed and the sparse QP was solved instead), plus the subclass's entries.
 
 At `reset` the first plan is built by the subclass and, in mode ``"rti"``, refined by up to
 `NMPCOptions.init_iterations` Gauss-Newton steps (the initial-plan loop).
@@ -121,11 +122,17 @@ class RecedingHorizonController:
         return self.n_ref * (self.options.horizon + 1) + self.nu
 
     def _model_interval(self, x, u):
-        """The model's state after one interval dt from ``(x, u)`` (SX): RK4 with `NMPCOptions.substeps`.
+        """The model's state after one interval dt from ``(x, u)`` (SX): RK4 with `NMPCOptions.substeps`
+        (Radau IIA with ``NMPCOptions.integrator="radau"``).
 
         The OCP layer's multiple-shooting interval scheme (`singletrack.ocp.transcription.build_interval`).
         """
         o, m = self.options, self.model
+        if o.integrator == "radau":  # Radau IIA steps (`singletrack.mpc.nmpc.collocation`)
+            from singletrack.mpc.nmpc.collocation import radau_functions
+            step, _ = radau_functions(m.f, self.p, o.dt, o.substeps, o.collocation_stages, o.newton_iterations,
+                                      name=f"nmpc_{m.name}_radau_model")
+            return step(x, u)
         scheme = build_interval(TranscriptionOptions(method="multiple-shooting", integrator="rk4",
                                                      substeps=o.substeps), m.f, None, np.ones(m.nx))
         return scheme.step(x, u, ca.SX(0, 1), o.dt, ca.DM(self.p))[0]
@@ -306,6 +313,8 @@ class RecedingHorizonController:
                 "success": ok, "fallback": not ok, "failures": self.failures,
                 "cost": st["cost"] if ok else float("nan")}
         info.update({k: st[k] for k in ("qp_data_time", "qp_time", "qp_data_cpu", "qp_cpu") if k in st})
+        if o.mode == "rti" and o.qpsol == "daqp-condensed":  # the QP re-solved sparse (`dense_qp.rti_step_dense`)
+            info["sparse_fallback"] = bool(st.get("sparse_fallback", False))
         info.update(self._finish_step(t, x, node0, st))
         # everything of this call but the QP data and the QP (shift, parameters, info), wall and CPU, s
         inner = st.get("qp_data_time", 0.0) + st.get("qp_time", 0.0) if o.mode == "rti" else solve_time

@@ -81,6 +81,28 @@ condensing inside the compiled QP-data function, DAQP on the least-distance form
 in 100 steps; one interval's error in the roll rate 0.24 rad/s against 3.1e-4 with 4); 3 give the
 same closed loop (rms 0.0658 m, 0 fallbacks) at 0.59-0.62x, but a 30x larger one-interval error
 (9.4e-3 rad/s in the roll rate), so they are not "equal accuracy" and 4 stay the default.
+
+Issue 16's fifth session (process CPU, OPENBLAS_NUM_THREADS=1, 2 cores at load 12-16):
+``NMPCOptions.integrator="radau"`` (`singletrack.mpc.nmpc.collocation`: 2 Radau IIA steps of 2
+stages, one Newton iteration after a linearly implicit predictor, IFT sensitivities, the Newton
+systems by elimination on their structural nonzeros) has the one-interval error of 4 RK4 substeps
+(against 64: roll rate 2.6e-4 vs 3.1e-4 rad/s, v_ry 2.0e-4 vs 2.4e-4 m/s; positions 2.3e-6 vs
+6.1e-7 m) and its mapped 40-stage sensitivities take 0.60 ms against RK4's 1.82 ms (compiled -O3,
+same process); casadi's dense SX ``solve`` instead of the sparse elimination: 1.43 ms.  The closed
+loop on eight-tracking is the same (rms 0.0658 m, 0 fallbacks) and ``bench/nmpc.py --goal``
+gives the RTI step (QP data + QP) at 0.44 / 0.55 / 0.53x the old path's (``rti_v1``) in three
+repeats at load 12-14, 0.505 / 0.509 / 0.534x in another run at load 6-11 (2.1-2.6 ms; DAQP with
+RK4: 0.68-0.76x): at the 0.5x goal's edge, not below it in every repeat.  On every `singletrack
+compare` scenario (nominal) the closed loop is today's (rms 0.0203 / 0.0125 / 0.0715 m, 0 fallbacks;
+bench/nmpc_compare.py), and with Radau the robustness set passes 8/8, 8/8, 6/8 as today's.
+The path follower on agile-eight gains less (0.80-0.83x of OSQP's step):
+its condensed QP has N nu = 240 variables, and the dense QP (Cholesky, LDP transform, DAQP) takes
+3.6 ms there.  Tried and not kept: RK4 with each substep's
+Jacobian by casadi's AD on exact sparsity, chained (1.72 against 1.64-1.80 ms: the same); the
+Radau map from the explicit guess ``K = f(x)`` (0.91 ms before the sparse elimination, but
+sensitivities 2.4x further from the fine ones); one 3-stage step (error 2.1e-3 rad/s, not equal
+accuracy); the stage map on 2 threads (``map(N, "thread", 2)`` of the compiled stage: CPU
++5-20 %, wall -30-50 % on the loaded machine, so it does not serve a CPU goal).
 """
 
 from __future__ import annotations
@@ -518,11 +540,24 @@ class MultipleShootingProblem:
         the interval containing each new node; past the horizon the last node and control are held.
         ``delay`` need not be a multiple of dt (control period != dt).
         """
-        Xs, Us = self.split(w)
-        grid = dt * np.arange(self.N + 1)
+        N = self.N
+        if getattr(self, "_node_index", None) is None:  # positions of node k's states and stage k's controls in w
+            ns = self.nx + self.nu
+            self._node_index = np.vstack([k * ns + np.arange(self.nx) for k in range(N + 1)])
+            self._stage_index = np.vstack([k * ns + self.nx + np.arange(self.nu) for k in range(N)])
+        S, C = self._node_index, self._stage_index
+        grid = dt * np.arange(N + 1)
         tn = np.minimum(grid + delay, grid[-1])
-        Xn = np.column_stack([np.interp(tn, grid, Xs[:, j]) for j in range(Xs.shape[1])])
-        idx = np.minimum(np.floor((grid[:-1] + delay) / dt + 1e-9).astype(int), self.N - 1)
-        return self.join(Xn, Us[idx])
+        # np.interp's arithmetic (interval t_j <= t < t_j+1, f_j + (f_j+1 - f_j) / (t_j+1 - t_j) (t - t_j),
+        # f_N at the last node) on all states at once: the same numbers to the bit, without a call per state
+        j = np.minimum(np.searchsorted(grid, tn, side="right") - 1, N - 1)
+        X0 = w[S[j]]
+        Xn = (w[S[j + 1]] - X0) / (grid[j + 1] - grid[j])[:, None] * (tn - grid[j])[:, None] + X0
+        Xn[tn >= grid[-1]] = w[S[N]]
+        idx = np.minimum(np.floor((grid[:-1] + delay) / dt + 1e-9).astype(int), N - 1)
+        out = np.empty_like(w)
+        out[S] = Xn
+        out[C] = w[C[idx]]
+        return out
 
 
