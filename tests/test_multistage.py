@@ -15,9 +15,8 @@ import pytest
 from singletrack.analysis.compare.cases import CompareOptions, prediction_tire, tire_set_motorcycle
 from singletrack.analysis.scenarios import SCENARIOS, scenario_initial_state, scenario_reference
 from singletrack.errors import ConfigError
-from singletrack.mpc.nmpc import NMPCTracking
-from singletrack.mpc.nmpc.multistage import MultiStageNMPC
-from singletrack.mpc.nmpc.scenarios import TIRE_STIFFNESS, ScenarioTree
+from singletrack.mpc.nmpc import MultiStageNMPC, NMPCTracking, ScenarioTree
+from singletrack.mpc.nmpc.scenarios import TIRE_STIFFNESS
 
 SCENARIO = "eight-tracking"
 
@@ -44,7 +43,8 @@ def test_identical_two_scenario_tree_moves_as_the_nominal_nmpc(setup):
     first move is the nominal NMPC's over several closed-loop steps."""
     x0 = setup[3]
     nominal = _nominal(setup)
-    tree = MultiStageNMPC(_nominal(setup), ScenarioTree(scenarios=[{}, {}]))
+    # without the tree's own load bounds (the nominal NMPC has none)
+    tree = MultiStageNMPC(_nominal(setup), ScenarioTree(scenarios=[{}, {}]), load_margin=None)
     assert tree.S == 2 and tree.problem.nw == 2 * nominal.problem.nw
     for k in range(4):
         ua, ia = nominal.step(0.02 * k, x0)
@@ -73,6 +73,51 @@ def test_two_scenario_tree_shares_its_first_input_only(setup):
         np.testing.assert_allclose(X1[0], x0, rtol=0, atol=1e-12)
         assert np.max(np.abs(U2[1:] - U1[1:])) > 1e-4  # the scenarios' recourse differs
         assert np.max(np.abs(X2[-1] - X1[-1])) > 1e-4  # and so do their predictions
+
+
+def _planned_loads(tree, model):
+    """The smaller normal load (2.31) of each scenario's plan per stage, shape ``(S, N)``, N."""
+    f = model.output_function
+    out = []
+    for s, (X, U) in enumerate(tree.scenario_plans()):
+        p = model.p_default * tree.scales[s]
+        out.append([min(float(f(x=X[k], u=U[k], p=p)["F_fz"]), float(f(x=X[k], u=U[k], p=p)["F_rz"]))
+                    for k in range(U.shape[0])])
+    return np.array(out)
+
+
+def test_soft_load_bounds_raise_every_scenarios_planned_loads(setup):
+    """The soft bounds ``F_fz, F_rz >= margin`` of every scenario (stage 0 included: its load depends
+    on the applied input).  From the eight-tracking start, without them the h_b x1.3 scenario plans
+    a rear load of ~530 N (braking transfers load to the front); with the margin at half the weight
+    ``m g / 2`` (both loads can meet it only together, at one longitudinal acceleration) every
+    scenario's smaller load rises to within 5 % of it on every stage."""
+    prediction, x0 = setup[0], setup[3]
+    st = prediction.output_function(x=x0, u=np.zeros(3), p=prediction.p_default)
+    half = 0.5 * (float(st["F_fz"]) + float(st["F_rz"]))  # m g / 2: (2.31) sums to m g
+    lows = {}
+    for margin in (None, half):
+        tree = MultiStageNMPC(_nominal(setup), ScenarioTree(scenarios=[{}, {"h_b": 1.3}]), load_margin=margin)
+        assert tree._ns == (0 if margin is None else 4)  # one slack per load and scenario
+        for k in range(3):
+            _u, info = tree.step(0.02 * k, x0)
+            assert info["success"]
+        lows[margin] = _planned_loads(tree, prediction)
+    assert lows[None].min() < 0.5 * half  # the bound is active: without it a load falls far below
+    # 5 %: the quadratic penalty is not exact (the violation shrinks as 1/weight) and RTI plans are one
+    # Gauss-Newton step from the nonlinear loads; measured 1300 N against the margin of 1345 N
+    assert lows[half].min() > 0.95 * half
+    assert lows[half][:, 0].min() > 0.95 * half  # stage 0: the measured state with the applied input
+
+
+@pytest.mark.parametrize("margin, match", [
+    (float("nan"), "load_margin = nan"),
+    (float("inf"), "load_margin = inf"),
+    ("high", "load_margin = 'high'"),
+])
+def test_load_margin_must_be_finite(setup, margin, match):
+    with pytest.raises(ConfigError, match=match):
+        MultiStageNMPC(_nominal(setup), ScenarioTree(scenarios=[{}, {}]), load_margin=margin)
 
 
 @pytest.mark.parametrize("kw, match", [

@@ -42,18 +42,38 @@ from collections.abc import Mapping
 import casadi as ca
 import numpy as np
 
-from singletrack._validate import instance_of
+from singletrack._validate import finite, instance_of, positive
 from singletrack.errors import ConfigError
 from singletrack.models.core import Model
 from singletrack.mpc.nmpc.builder import NMPC
 from singletrack.mpc.nmpc.path import NMPCPathFollowing
-from singletrack.mpc.nmpc.problem import NMPCProblem
+from singletrack.mpc.nmpc.problem import NMPCProblem, Variables
 from singletrack.mpc.nmpc.scenarios import ScenarioTree
 
-__all__ = ["MultiStageNMPC", "stack_model", "stack_problem", "scenario_name"]
+__all__ = ["MultiStageNMPC", "stack_model", "stack_problem", "scenario_name", "LOAD_MARGIN_N", "LOAD_SLACK_WEIGHT",
+           "LOAD_OUTPUTS"]
 
 #: Name of the node parameter that carries the nominal controller's reference block.
 NOMINAL_REF = "nominal_reference"
+#: The normal loads of the Ch.2 motorcycle, outputs of its model ((2.31): the pitch balance with the
+#: load transfer ``h_b cos(phi_b) m a_Bx / l``), the expressions the lap-tracking NMPC bounds
+#: (`singletrack.mpc.lap_tracking.lap_tracking_problem`'s ``load_margin``) and the OCP's rows
+#: ``F_fz, F_rz >= 0`` (`singletrack.ocp.contact_limits.tire_and_steer_rows`).
+LOAD_OUTPUTS = ("F_fz", "F_rz")
+#: Slack weight of the soft load bounds, 1/N^2 per s: the lap-tracking NMPC's
+#: (`singletrack.mpc.lap_tracking.LOAD_SLACK_WEIGHT`).  Against the compared path-following NMPC's
+#: contouring weight 10 1/(m^2 s), 10 N of violation costs as much as 3.2 m of contouring error
+#: (1 x 10^2 = 10 x 3.2^2): the load bound outranks tracking.
+LOAD_SLACK_WEIGHT = 1.0
+#: Margin of the soft load bounds ``F_z >= LOAD_MARGIN_N`` of every scenario, N.  The bounds hold at
+#: the plan's nodes, ``dt`` = 50 ms apart; between two nodes (and within the 20 ms the plant holds an
+#: input) the load moves with the state.  Measured on agile-eight, h_b +20 %, seed 0, without the
+#: bounds (the run that lifted the rear wheel at 18.98 s): with the input held, the rear load moved by
+#: at most 13.8 N in 15 ms (0.92 N/ms), i.e. 46 N over one node interval; rounded up to 50 N.  The
+#: smooth prediction's loads against the exact tire law's are not a reason here: on a grid of roll
+#: 0-50 deg, speed 6-14 m/s, steer 0-0.05 and slip ratios within the actuator limits they differ by
+#: 1e-7 N (the coupled law's smoothing acts at its caps only).
+LOAD_MARGIN_N = 50.0
 
 
 def scenario_name(name: str, s: int) -> str:
@@ -118,7 +138,8 @@ class _ScenarioView(Mapping):
         return self.model.nx
 
 
-def stack_problem(spec, scales: np.ndarray, weights: np.ndarray) -> NMPCProblem:
+def stack_problem(spec, scales: np.ndarray, weights: np.ndarray, load_margin: float | None = None,
+                  load_slack_weight: float = LOAD_SLACK_WEIGHT) -> NMPCProblem:
     """The nominal `ResolvedProblem` ``spec`` once per scenario, on `stack_model`'s names.
 
     Every stage and terminal term of scenario s becomes a residual ``t(view_s) - r_t`` with weights
@@ -127,6 +148,10 @@ def stack_problem(spec, scales: np.ndarray, weights: np.ndarray) -> NMPCProblem:
     the input rates of scenario 1 (the applied controls) stay input rates (``omega_1 w``; those of
     the other scenarios are `MultiStageNMPC._residuals`).  State and control bounds are the
     stacked model's (the nominal spec's, repeated: `MultiStageNMPC`).
+
+    ``load_margin`` (N; None: none): soft bounds ``F_fz^s, F_rz^s >= load_margin`` on every
+    scenario's normal loads (the model's outputs (2.31), with that scenario's h_b, m and tires), slack
+    weight ``omega_s load_slack_weight`` (1/N^2 per s); `LOAD_MARGIN_N` says why.
 
     Raises
     ------
@@ -162,8 +187,14 @@ def stack_problem(spec, scales: np.ndarray, weights: np.ndarray) -> NMPCProblem:
         for name, fn, lo, hi in spec.constraints:
             constraints[f"{name}:{s + 1}"] = (constraint(fn, s), lo, hi)
     rates = {n: float(weights[0]) * w for n, w in problem.input_rates}
+    soft = None
+    if load_margin is not None:
+        finite("stack_problem.load_margin", load_margin, unit="N")
+        positive("stack_problem.load_slack_weight", load_slack_weight)
+        soft = {scenario_name(n, s): (float(load_margin), math.inf, float(weights[s]) * load_slack_weight)
+                for s in range(scales.shape[0]) for n in LOAD_OUTPUTS}
     return NMPCProblem(stage=stage, terminal=terminal, input_rates=rates, residuals=residuals,
-                       constraints=constraints, node_parameters={NOMINAL_REF: spec.n_ref})
+                       constraints=constraints, soft_bounds=soft, node_parameters={NOMINAL_REF: spec.n_ref})
 
 
 class MultiStageNMPC(NMPC):
@@ -193,7 +224,8 @@ class MultiStageNMPC(NMPC):
         range or multiplier that is not physical (`ScenarioTree`), a nominal problem with soft bounds.
     """
 
-    def __init__(self, nominal: NMPC, tree: ScenarioTree | None = None) -> None:
+    def __init__(self, nominal: NMPC, tree: ScenarioTree | None = None, load_margin: float | None = LOAD_MARGIN_N,
+                 load_slack_weight: float = LOAD_SLACK_WEIGHT) -> None:
         instance_of("MultiStageNMPC.nominal", nominal, NMPC, "built NMPC (NMPCTracking, NMPCPathFollowing, ...)")
         tree = ScenarioTree() if tree is None else tree
         instance_of("MultiStageNMPC.tree", tree, ScenarioTree)
@@ -201,8 +233,16 @@ class MultiStageNMPC(NMPC):
         self.scales = tree.resolve(nominal.prediction)
         self.S = len(tree)
         base = nominal.prediction
+        if load_margin is not None:
+            missing = [n for n in LOAD_OUTPUTS if n not in base.output_units]
+            if missing:
+                raise ConfigError(f"MultiStageNMPC.load_margin = {load_margin!r} N: the prediction model "
+                                  f"{base.name!r} has no output {missing[0]!r}; accepted: None, or a model with "
+                                  f"the normal loads {list(LOAD_OUTPUTS)} as outputs")
+        self.load_margin = None if load_margin is None else finite("MultiStageNMPC.load_margin", load_margin,
+                                                                    unit="N")
         self._nxb, self._nub = base.nx, base.nu
-        problem = stack_problem(nominal.spec, self.scales, tree.weights)
+        problem = stack_problem(nominal.spec, self.scales, tree.weights, self.load_margin, load_slack_weight)
         pred = stack_model(_with_bounds(base, nominal.spec), self.scales)
         self._reinit_resets_failures = nominal._reinit_resets_failures
         self._rates = [(base.control_names.index(n), w) for n, w in nominal.spec.problem.input_rates if w > 0]
@@ -237,12 +277,22 @@ class MultiStageNMPC(NMPC):
         stages 1..N-1: each scenario's rows (the builder's)."""
         if k > 0:
             return super()._path_constraints(k, xk, uk, ps)
-        if self.S == 1:
-            return None
-        nub = self._nub
-        g = ca.vertcat(*[uk[s * nub:(s + 1) * nub] - uk[:nub] for s in range(1, self.S)])
-        zeros = [0.0] * ((self.S - 1) * nub)
-        return g, zeros, zeros
+        nub, g, lb, ub = self._nub, [], [], []
+        if self.S > 1:
+            g.append(ca.vertcat(*[uk[s * nub:(s + 1) * nub] - uk[:nub] for s in range(1, self.S)]))
+            lb += [0.0] * ((self.S - 1) * nub)
+            ub += [0.0] * ((self.S - 1) * nub)
+        if self.load_margin is not None:
+            # the loads of the first interval: the measured state with the first input (the applied one:
+            # the loads (2.31) depend on it through a_Bx), which the builder's rows (stages 1..N-1) miss
+            npu = self.prediction.nu
+            v = Variables(self.prediction, xk, uk[:npu], self._p_symbol(ca.SX(0, 1) if ps is None else ps),
+                          "MultiStageNMPC stage 0")
+            for j, (name, lo, _hi, _w) in enumerate(self.spec.soft):
+                g.append(v[name] + uk[npu + j])
+                lb.append(lo)
+                ub.append(math.inf)
+        return (ca.vertcat(*g), lb, ub) if g else None
 
     # ------------------------------------------------------------------ scenario 1 <-> the nominal controller
     def scenario_plan(self, w: np.ndarray, s: int = 0) -> np.ndarray:
@@ -268,7 +318,8 @@ class MultiStageNMPC(NMPC):
         self._sync()
         wb = self.nominal._fresh_plan(t, x, None if stale is None else self.scenario_plan(stale))
         Xb, Ub = self.nominal.problem.split(wb)
-        return self._plan_from(np.tile(Xb, (1, self.S)), np.tile(Ub, (1, self.S)), x)
+        Us = np.hstack([np.tile(Ub, (1, self.S)), np.zeros((Ub.shape[0], self._ns))])  # load slacks 0
+        return self._plan_from(np.tile(Xb, (1, self.S)), Us, x)
 
     def _node0(self, x, w0):
         """The shared root: the nominal controller's node 0 from scenario 1's shifted plan, for every scenario."""
