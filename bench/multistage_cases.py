@@ -1,12 +1,17 @@
 """The comparison's robustness cases for ``nmpc-multistage`` (and ``nmpc``), several runs in parallel (issue 19, part 2).
 
 Usage: ``.venv/bin/python bench/multistage_cases.py --scenario agile-eight --t-final 20 --processes 4
-[--controllers nmpc-multistage nmpc] [--cases h_b+20% tires-20% ...]``.  Each run is
+[--controllers nmpc-multistage nmpc] [--cases h_b+20% tires-20% ...] [--no-codegen]``.  Each run is
 `singletrack.analysis.compare.run_case` with the comparison's default options (as
 ``singletrack compare --robustness-t-final T`` runs it, seed 0), so the outcome of a case is the one
 ``singletrack compare`` reports; this script only orders the runs (the multi-stage NMPC's first) and
 spreads them over processes, each process building each controller once.  Metrics as JSON lines to
 bench/results/multistage_cases_<scenario>.jsonl.  Wall times are inflated on the shared 2-core machine.
+
+``--no-codegen``: the NMPCs' QP data in CasADi's virtual machine instead of compiled C (the same
+function, so the same closed loop to rounding; slower steps).  The multi-stage QP data take ~10 min
+of gcc CPU, more than `compile_function`'s 600 s wall limit on a loaded machine (it then falls back
+to the VM anyway, after the wait).
 """
 
 from __future__ import annotations
@@ -35,16 +40,20 @@ class _Cache:
 
 
 def _run(job):
-    scenario, controller, case_name, t_final = job
+    scenario, controller, case_name, t_final, codegen = job
+    from dataclasses import replace
+
     from singletrack.analysis.compare import ROBUSTNESS_CASES, run_case
     from singletrack.analysis.compare.cases import CompareOptions
 
     case = {c.name: c for c in ROBUSTNESS_CASES}[case_name]
+    o = CompareOptions(save_datasets=False)
+    if not codegen:
+        o = replace(o, nmpc=replace(o.nmpc, codegen=False))
     t0, c0 = time.perf_counter(), time.process_time()
-    res = run_case(scenario, controller, case, seed=0, options=CompareOptions(save_datasets=False), t_final=t_final,
-                   solvers=_Cache())
+    res = run_case(scenario, controller, case, seed=0, options=o, t_final=t_final, solvers=_Cache())
     m = {k: v for k, v in res.metrics.items() if isinstance(v, (int, float, str, bool, type(None)))}
-    m.update(run_wall_s=time.perf_counter() - t0, run_cpu_s=time.process_time() - c0)
+    m.update(run_wall_s=time.perf_counter() - t0, run_cpu_s=time.process_time() - c0, codegen=codegen)
     return m
 
 
@@ -56,8 +65,9 @@ def main() -> None:
     ap.add_argument("--controllers", nargs="+", default=["nmpc-multistage", "nmpc"])
     ap.add_argument("--cases", nargs="+", default=["h_b+20%", "tires-20%", "mass+20%", "mass-20%", "h_b-20%",
                                                    "tires+20%", "delay-20ms", "noise-x3"])
+    ap.add_argument("--no-codegen", action="store_true", help="QP data in CasADi's VM (module docstring)")
     a = ap.parse_args()
-    jobs = [(a.scenario, c, k, a.t_final) for c in a.controllers for k in a.cases]
+    jobs = [(a.scenario, c, k, a.t_final, not a.no_codegen) for c in a.controllers for k in a.cases]
     out = ROOT / "bench" / "results" / f"multistage_cases_{a.scenario}.jsonl"
     out.parent.mkdir(parents=True, exist_ok=True)
     with mp.get_context("spawn").Pool(a.processes) as pool, open(out, "a") as fh:

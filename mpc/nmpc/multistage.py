@@ -29,6 +29,16 @@ controller (`NMPCTracking`, `NMPCPathFollowing`, or any `NMPC` with fixed parame
 Node 0 is shared: every scenario starts from the measured state and the nominal controller's
 controller states (e.g. the path parameter) of scenario 1's shifted plan.
 
+Normal loads (no wheel lift).  The Ch.2 model keeps both wheels on the ground, so a run is physical
+only while the loads (2.31) are positive (the comparison's success rule).  Every scenario gets the
+soft bounds ``F_fz^s, F_rz^s >= LOAD_MARGIN_N`` on its own loads (its own h_b, m and tires: the
+load transfer ``h_b cos(phi_b) m a_Bx / l`` grows with h_b), on stages 1..N-1 (the builder's soft
+bounds) and on stage 0, where the measured state and the shared first input set the load of the
+interval the plant is about to run.  Without them, on agile-eight with the plant's h_b +20 %, the
+tree braked into every corner until the rear load neared 0 (30-150 N once a lap) and lifted the
+rear wheel at 18.98 s (``bench/multistage_cases.py``); the nominal NMPC has no load rows
+(`NMPCOptions.load_constraints` off), so they are the tree's own.
+
 Cost: the QP has S times the nominal variables and rows.  Measured in one process against the
 nominal NMPC (``bench/multistage.py``, agile-eight, S = 7, N = 40): 99-112 ms of process CPU per RTI
 step against 12.9-13.3 ms (7.5-8.7x); the compiled QP data take ~10 min of gcc once (cached).
