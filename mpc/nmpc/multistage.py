@@ -35,9 +35,10 @@ soft bounds ``F_fz^s, F_rz^s >= LOAD_MARGIN_N`` on its own loads (its own h_b, m
 load transfer ``h_b cos(phi_b) m a_Bx / l`` grows with h_b), on stages 1..N-1 (the builder's soft
 bounds) and on stage 0, where the measured state and the shared first input set the load of the
 interval the plant is about to run.  Without them, on agile-eight with the plant's h_b +20 %, the
-tree braked into every corner until the rear load neared 0 (30-150 N once a lap) and lifted the
-rear wheel at 18.98 s (``bench/multistage_cases.py``); the nominal NMPC has no load rows
-(`NMPCOptions.load_constraints` off), so they are the tree's own.
+tree braked with both wheels (slip ratios 0.03-0.05) until the rear load neared 0 (minima 22-32 N
+at 0.40, 3.36, 8.60 and 13.78 s) and lifted the rear wheel at 18.98 s (-12 N;
+``bench/multistage_cases.py``); the nominal NMPC has no load rows (`NMPCOptions.load_constraints`
+off), so they are the tree's own.
 
 Cost: the QP has S times the nominal variables and rows.  Measured in one process against the
 nominal NMPC (``bench/multistage.py``, agile-eight, S = 7, N = 40): 99-112 ms of process CPU per RTI
