@@ -42,7 +42,10 @@ off), so they are the tree's own.
 
 Cost: the QP has S times the nominal variables and rows.  Measured in one process against the
 nominal NMPC (``bench/multistage.py``, agile-eight, S = 7, N = 40): 99-112 ms of process CPU per RTI
-step against 12.9-13.3 ms (7.5-8.7x); the compiled QP data take ~10 min of gcc once (cached).
+step against 12.9-13.3 ms (7.5-8.7x); the compiled QP data take ~10 min of gcc once (cached), more
+than `compile_function`'s 600 s wall limit on a loaded machine.  In CasADi's VM (``codegen=False``)
+a 20 s agile-eight run with the load bounds took 686-704 s of process CPU (load 6-19 on 2 cores),
+against 146 s for the compiled tree without them.
 """
 
 from __future__ import annotations
