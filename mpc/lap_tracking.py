@@ -72,7 +72,7 @@ import numpy as np
 from singletrack._validate import instance_of, positive
 from singletrack.errors import ConfigError
 from singletrack.models.core import Model
-from singletrack.mpc.nmpc.builder import NMPC
+from singletrack.mpc.nmpc.builder import NMPC, soft_bound_rows
 from singletrack.mpc.nmpc.options import NMPCOptions
 from singletrack.mpc.nmpc.problem import NMPCProblem, Variables
 
@@ -324,16 +324,7 @@ class LapTrackingNMPC(NMPC):
         nu = self.prediction.nu
         v = Variables(self.prediction, xk, uk[:nu], self._p_symbol(ca.SX(0, 1) if ps is None else ps), "NMPC stage 0")
         g, lb, ub = [], [], []
-        for j, name, lo, hi in rows:
-            eps = uk[nu + j]
-            if np.isfinite(hi):
-                g.append(v[name] - eps)
-                lb.append(-np.inf)
-                ub.append(hi)
-            if np.isfinite(lo):
-                g.append(v[name] + eps)
-                lb.append(lo)
-                ub.append(np.inf)
+        soft_bound_rows(v, rows, uk[nu:], g, lb, ub)
         return ca.vertcat(*g), lb, ub
 
     def _input_dependent_soft(self) -> list:

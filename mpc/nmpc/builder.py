@@ -40,7 +40,31 @@ from singletrack.mpc.nmpc.problem import NMPCProblem, Variables
 from singletrack.mpc.nmpc.receding import RecedingHorizonController
 from singletrack.ocp.transcription import TranscriptionOptions, build_interval
 
-__all__ = ["NMPC"]
+__all__ = ["NMPC", "soft_bound_rows"]
+
+
+def soft_bound_rows(v, bounds, slacks, g: list, lb: list, ub: list) -> None:
+    """Append the rows of soft bounds ``lo - eps_j <= v[name] <= hi + eps_j`` to ``g``, ``lb``, ``ub``.
+
+    Parameters
+    ----------
+    v : Variables
+        The stage's named variables (states, inputs, outputs).
+    bounds : iterable of (int, str, float, float)
+        ``(j, name, lo, hi)``: slack index, variable name, bounds (an infinite side gives no row).
+    slacks : casadi.SX, shape (n_soft,)
+        The stage's slack variables ``eps`` (>= 0 by their own bounds).
+    """
+    for j, name, lo, hi in bounds:
+        eps = slacks[j]
+        if math.isfinite(hi):
+            g.append(v[name] - eps)
+            lb.append(-np.inf)
+            ub.append(hi)
+        if math.isfinite(lo):
+            g.append(v[name] + eps)
+            lb.append(lo)
+            ub.append(np.inf)
 
 
 class NMPC(RecedingHorizonController):
@@ -284,16 +308,7 @@ class NMPC(RecedingHorizonController):
             g.append(v[name])
             lb.append(lo)
             ub.append(hi)
-        for j, (name, lo, hi, _w) in enumerate(spec.soft):
-            eps = uk[nu + j]
-            if math.isfinite(hi):
-                g.append(v[name] - eps)
-                lb.append(-np.inf)
-                ub.append(hi)
-            if math.isfinite(lo):
-                g.append(v[name] + eps)
-                lb.append(lo)
-                ub.append(np.inf)
+        soft_bound_rows(v, [(j, name, lo, hi) for j, (name, lo, hi, _w) in enumerate(spec.soft)], uk[nu:], g, lb, ub)
         for _name, fn, lo, hi in spec.constraints:
             g.append(ca.vec(ca.SX(fn(v))))
             lb += lo.tolist()
