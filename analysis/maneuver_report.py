@@ -311,8 +311,12 @@ def trajectory_guess(ds, model: Model, ref, lap_start: float = 0.0) -> InitialGu
 def result_summary(name: str, res: OCPResult, model: Model, baseline: dict | None = None, *,
                    tire_set: str = "table-2-1") -> dict:
     """The ``result.json`` dictionary of a solved (or failed) maneuver (``baseline``: `baseline_lap`;
-    ``tire_set``: the tire gains the OCP used, `singletrack.models.tires.sets`)."""
-    v = res.verify(model)
+    ``tire_set``: the tire gains the OCP used, `singletrack.models.tires.sets`).
+
+    The re-simulation is the one `OCP.solve` made to set ``res.verified``
+    (``res.verification``), so the figures and the verdict come from one
+    integration; a result without one (a failed solve) is re-simulated here."""
+    v = res.verification if res.verification is not None else res.verify(model)
     pos = max(v.max_state_deviation_by_name.get("X", math.nan), v.max_state_deviation_by_name.get("Y", math.nan))
     pos_ol = max(v.open_loop_max_deviation_by_name.get("X", math.nan),
                  v.open_loop_max_deviation_by_name.get("Y", math.nan))
