@@ -112,8 +112,34 @@ class _Products:
         return self._fns[key](X, ca.densify(Y))
 
 
+def _static_inputs(problem, Fu: ca.MX, H: ca.Sparsity) -> list[int]:
+    """Input components that never enter the dynamics and meet only themselves in the Hessian.
+
+    Component j is *static* when ``dF/du[:, j]`` is structurally zero in every stage and row
+    ``k (nx + nu) + nx + j`` of ``H`` has no structural nonzero off its diagonal (no input-rate or
+    state coupling): e.g. the slacks of soft constraints.  Its columns of the condensing matrices are
+    zero and its block of the condensed Hessian is diagonal, so the condensing runs on the other
+    (*dynamic*) inputs only and the Cholesky factor of the static block is its square root.
+    """
+    nx, nu, N = problem.nx, problem.nu, problem.N
+    ns = nx + nu
+    fu_cols = np.unique(np.asarray(Fu.sparsity().get_triplet()[1], dtype=int) % nu)
+    rows, cols = (np.asarray(a, dtype=int) for a in H.get_triplet())
+    off = rows != cols
+    coupled = np.zeros(nu, dtype=bool)
+    for idx in (rows[off], cols[off]):
+        is_u = (idx < N * ns) & (idx % ns >= nx)
+        coupled[np.unique(idx[is_u] % ns - nx)] = True
+    static = [j for j in range(nu) if j not in fu_cols and not coupled[j]]
+    return static if len(static) < nu else []
+
+
 def condensed_qp_function(problem, Wm, Pmx, blocks, cost: ca.Function, stage_rows) -> tuple[ca.Function, dict]:
-    """The MX function ``(w, p) -> (Hc, gc, Ac', blower, bupper, MS, mS, J)`` of the module docstring.
+    """The MX function ``(w, p) -> (Hc, rhs, De, ge, AceT, blower, bupper, MS, mS, J)`` of the module docstring.
+
+    The inputs are split into the dynamic ones (``du_d``, N nd) and the static ones (``du_e``, N ne;
+    `_static_inputs`); the condensed variables are ordered ``(du_e, du_d)``, the Hessian is
+    ``blockdiag(diag(De), Hc)``.
 
     Parameters
     ----------
@@ -131,31 +157,38 @@ def condensed_qp_function(problem, Wm, Pmx, blocks, cost: ca.Function, stage_row
     Returns
     -------
     fn : casadi.Function
-        Outputs, dense: ``Hc`` (nv, nv), ``gc`` (nv,), ``AcT`` (nv, nc) (the constraint matrix
-        transposed: its column-major buffer is the row-major ``Ac`` DAQP reads), ``blower``,
-        ``bupper`` (nv + nc,), ``MS`` (nv, (N+1) nx) (transposed likewise), ``mS`` ((N+1) nx,),
-        ``J`` (cost at ``w``).
+        Outputs, dense: ``Hc`` (nvd, nvd) the dynamic inputs' condensed Hessian (nvd = N nd),
+        ``rhs`` (nvd, 1 + nvd + nc) = ``[gc_d, I, Ac_d']``, ``De``, ``ge`` (N ne,) the static block's
+        diagonal and gradient, ``AceT`` (N ne, nc) the static inputs' columns of the constraint matrix
+        transposed (its column-major buffer is the row-major ``Ac_e``), ``blower``, ``bupper``
+        (nv + nc,) in the order ``(du_e, du_d, rows)``, ``MST`` (nvd, (N+1) nx) (``MS`` transposed
+        likewise), ``mS`` ((N+1) nx,), ``J`` (cost at ``w``).
     layout : dict
-        ``nv``, ``nc``, ``stagewise`` (which Hessian formula), ``S``, ``I`` (state and input indices
-        in ``w``).
+        ``nv``, ``nvd``, ``ne`` (N ne), ``nc``, ``stagewise`` (which Hessian formula), ``S`` (state
+        indices in ``w``), ``I`` (the input indices in ``w`` in the condensed order ``(du_e, du_d)``),
+        ``static`` (the static input components).
     """
     nx, nu, N = problem.nx, problem.nu, problem.N
     ns, nv = nx + nu, N * nu
     _X, _Fn, Fx, Fu, gap, pc_out = blocks
     H, g, J = cost(Wm, Pmx)
+    static = _static_inputs(problem, Fu, H.sparsity())
+    dyn = [j for j in range(nu) if j not in static]
+    nd, nvd, nve = len(dyn), N * len(dyn), N * len(static)
     S = np.concatenate([k * ns + np.arange(nx) for k in range(N)] + [N * ns + np.arange(nx)])
-    I = np.concatenate([k * ns + nx + np.arange(nu) for k in range(N)])
+    Id = np.array([k * ns + nx + j for k in range(N) for j in dyn], dtype=int)
+    Ie = np.array([k * ns + nx + j for k in range(N) for j in static], dtype=int)
     A = [Fx[:, k * nx:(k + 1) * nx] for k in range(N)]
-    B = [Fu[:, k * nu:(k + 1) * nu] for k in range(N)]
+    B = [Fu[:, [k * nu + j for j in dyn]] for k in range(N)]
     xs = [list(range(k * ns, k * ns + nx)) for k in range(N + 1)]
-    us = [list(range(k * ns + nx, (k + 1) * ns)) for k in range(N)]
+    us = [[k * ns + nx + j for j in dyn] for k in range(N)]
     x0 = Wm[:nx]
-    # forward: MS_k padded to (nx, nv) (zeros from column k nu on) and m_k; the products run as
+    # forward: MS_k padded to (nx, nvd) (zeros from column k nd on) and m_k; the products run as
     # straight-line compiled code (`_Products`), faster than casadi's sparse kernel on these dense blocks
-    mul = _Products(nv, nu)
-    MS, m = [ca.MX(nx, nv)], [Pmx[:nx] - x0]
+    mul = _Products(nvd, nd)
+    MS, m = [ca.MX(nx, nvd)], [Pmx[:nx] - x0]
     for k in range(N):
-        Bk = ca.horzcat(ca.MX(nx, k * nu), B[k], ca.MX(nx, nv - (k + 1) * nu))
+        Bk = ca.horzcat(ca.MX(nx, k * nd), B[k], ca.MX(nx, nvd - (k + 1) * nd))
         MS.append(mul(A[k], MS[k]) + Bk if k else ca.densify(Bk))
         m.append(ca.mtimes(A[k], m[k]) - gap[:, k])
     m_all = ca.MX(problem.nw, 1)
@@ -164,23 +197,22 @@ def condensed_qp_function(problem, Wm, Pmx, blocks, cost: ca.Function, stage_row
     stagewise = _stagewise(H.sparsity(), nx, nu, N)
     Q = [H[xs[k], xs[k]] for k in range(N + 1)]
     Sk = [H[xs[k], us[k]] for k in range(N)]
-    HII = H[I.tolist(), I.tolist()]
+    HII = H[Id.tolist(), Id.tolist()]
     if stagewise:
-        MSp = MS
-        W = mul(Q[N], MSp[N])  # (nx, nv)
+        W = mul(Q[N], MS[N])  # (nx, nvd)
         rows = [None] * N
         for j in range(N - 1, -1, -1):
-            L = mul(B[j], W, True)  # (nu, nv); its columns 0..j are row block j's lower part
+            L = mul(B[j], W, True)  # (nd, nvd); its columns 0..j are row block j's lower part
             if j:
-                L = L + mul(Sk[j], MSp[j], True)
-            rows[j] = ca.horzcat(L[:, : (j + 1) * nu], ca.MX(nu, nv - (j + 1) * nu))
+                L = L + mul(Sk[j], MS[j], True)
+            rows[j] = ca.horzcat(L[:, : (j + 1) * nd], ca.MX(nd, nvd - (j + 1) * nd))
             if j:
-                W = mul(Q[j], MSp[j]) + mul(A[j], W, True)
+                W = mul(Q[j], MS[j]) + mul(A[j], W, True)
         Lm = ca.vertcat(*rows) + ca.tril(HII)
         Hc = ca.tril(Lm) + ca.tril(Lm, False).T
     else:  # the plain product (any coupling of the nodes)
-        M = ca.MX(problem.nw, nv)
-        M[I.tolist(), :] = ca.MX.eye(nv)
+        M = ca.MX(problem.nw, nvd)
+        M[Id.tolist(), :] = ca.MX.eye(nvd)
         M[S.tolist(), :] = ca.vertcat(*MS)
         Hc = ca.mtimes(M.T, ca.mtimes(H, M))
         Hc = 0.5 * (Hc + Hc.T)
@@ -191,15 +223,17 @@ def condensed_qp_function(problem, Wm, Pmx, blocks, cost: ca.Function, stage_row
         gc[j] = ca.mtimes(B[j].T, z) + h[us[j]]
         z = h[xs[j]] + ca.mtimes(A[j].T, z)
     # constraints: path rows of stage k (lbg - G - Cx m_k <= Cx MS_k du + Cu du_k <= ubg - G - Cx m_k)
-    arows, lo, up = [], [], []
+    arows, erows, lo, up = [], [], [], []
     r0 = nx
     for k in range(N):
         r0 += nx
         if stage_rows[k]:
             gk, Cx, Cu = pc_out[k]
             rk = stage_rows[k]
-            row = ca.horzcat(ca.MX(rk, k * nu), Cu, ca.MX(rk, nv - (k + 1) * nu))
+            row = ca.horzcat(ca.MX(rk, k * nd), Cu[:, dyn], ca.MX(rk, nvd - (k + 1) * nd))
             arows.append(mul(Cx, MS[k]) + row if k else row)
+            ns_ = len(static)
+            erows.append(ca.horzcat(ca.MX(rk, k * ns_), Cu[:, static], ca.MX(rk, nve - (k + 1) * ns_)))
             off = gk + ca.mtimes(Cx, m[k])
             lo.append(problem.lbg[r0:r0 + rk] - off)
             up.append(problem.ubg[r0:r0 + rk] - off)
@@ -211,40 +245,50 @@ def condensed_qp_function(problem, Wm, Pmx, blocks, cost: ca.Function, stage_row
         if not idx:
             continue
         arows.append(MS[k][idx, :])
+        erows.append(ca.MX(len(idx), nve))
         wk = Wm[[xs[k][i] for i in idx]] + m[k][idx]
         lo.append(lbw[[xs[k][i] for i in idx]] - wk)
         up.append(ubw[[xs[k][i] for i in idx]] - wk)
-    Ac = ca.vertcat(*arows) if arows else ca.MX(0, nv)
+    Ac = ca.vertcat(*arows) if arows else ca.MX(0, nvd)
+    Ace = ca.vertcat(*erows) if erows else ca.MX(0, nve)
     nc = int(Ac.size1())
     # the right-hand sides of the LDP transformation (DenseCondensedQP.solve): [gc, I, Ac']
-    rhs = ca.horzcat(ca.vertcat(*gc), ca.MX.eye(nv), Ac.T)
+    rhs = ca.horzcat(ca.vertcat(*gc), ca.MX.eye(nvd), Ac.T)
+    I = np.concatenate([Ie, Id]).astype(int)
     wI = Wm[I.tolist()]
     blower = ca.vertcat(lbw[I] - wI, *lo)
     bupper = ca.vertcat(ubw[I] - wI, *up)
     MSf = ca.vertcat(*MS)
+    De = ca.diag(H[Ie.tolist(), Ie.tolist()]) if nve else ca.MX(0, 1)
+    ge = h[Ie.tolist()] if nve else ca.MX(0, 1)
     fn = ca.Function("nmpc_condensed_qp", [Wm, Pmx],
-                     [ca.densify(Hc), ca.densify(rhs), ca.densify(blower),
-                      ca.densify(bupper), ca.densify(MSf.T), ca.densify(ca.vertcat(*m)), J],
-                     ["w", "p"], ["Hc", "rhs", "blower", "bupper", "MST", "mS", "J"])
-    return fn, {"nv": nv, "nc": nc, "stagewise": stagewise, "S": S, "I": I}
+                     [ca.densify(Hc), ca.densify(rhs), ca.densify(De), ca.densify(ge), ca.densify(Ace.T),
+                      ca.densify(blower), ca.densify(bupper), ca.densify(MSf.T), ca.densify(ca.vertcat(*m)), J],
+                     ["w", "p"], ["Hc", "rhs", "De", "ge", "AceT", "blower", "bupper", "MST", "mS", "J"])
+    return fn, {"nv": nv, "nvd": nvd, "ne": nve, "nc": nc, "stagewise": stagewise, "S": S, "I": I,
+                "static": static}
 
 
 class DenseCondensedQP:
     """The condensed RTI QP of a `MultipleShootingProblem` (one compiled function) solved by DAQP.
 
-    DAQP solves its QP through the least-distance problem of the Cholesky factor ``Hc = R'R``
-    (``y = R du``: ``min 1/2 |y|^2 + (R^-T gc)'y`` s.t. ``blower <= [R^-1; Ac R^-1] y <= bupper``).
-    Its own factorization and the products ``Ac R^-1`` run in plain loops (1.35 ms of DAQP's 1.44 ms
-    per hot-started call on the eight-tracking QPs, the iterations 0.09 ms); so the factor and the
-    triangular solve are LAPACK's (``dpotrf``, ``dtrtrs`` on all right-hand sides at once) and DAQP
-    gets the least-distance problem with ``H = I`` (its diagonal-Hessian path: no factorization).
+    DAQP solves its QP through the least-distance problem of the Cholesky factor of the condensed
+    Hessian ``blockdiag(diag(De), Hc)`` (variables ``(du_e, du_d)``, `condensed_qp_function`):
+    ``Hc = R'R``, ``y = (sqrt(De) du_e, R du_d)``, ``min 1/2 |y|^2 + f'y`` with
+    ``f = (ge / sqrt(De), R^-T gc_d)``, the static inputs' bounds as DAQP's simple bounds on
+    ``y_e`` (scaled by ``sqrt(De)``), and the general rows ``[0, R^-1]`` (the dynamic inputs' bounds)
+    and ``[Ac_e / sqrt(De), Ac_d R^-1]``.  DAQP's own factorization and the products ``Ac R^-1`` run
+    in plain loops (1.35 ms of DAQP's 1.44 ms per hot-started call on the eight-tracking QPs, the
+    iterations 0.09 ms); so the factor and the triangular solve are LAPACK's (``dpotrf``, ``dtrtrs``
+    on all right-hand sides at once) and DAQP gets the least-distance problem with ``H = I`` (its
+    diagonal-Hessian path: no factorization).
 
     Parameters
     ----------
     fn : casadi.Function
         `condensed_qp_function`'s function (compiled or not).
     layout : dict
-        Its layout (``nv``, ``nc``, ``S``, ``I``).
+        Its layout (``nv``, ``nvd``, ``ne``, ``nc``, ``S``, ``I``).
     nw : int
         Length of the sparse QP's variable ``d``.
     settings : dict, optional
@@ -253,7 +297,9 @@ class DenseCondensedQP:
     Attributes
     ----------
     nv, nc : int
-        Variables (N nu) and general rows of the dense QP.
+        Variables (N nu) and general rows of the dense QP (path rows and state bounds).
+    nvd, ne : int
+        Dynamic (condensed, ``Hc``) and static (diagonal) variables, ``nvd + ne = nv``.
     """
 
     def __init__(self, fn: ca.Function, layout: dict, nw: int, settings: dict | None = None) -> None:
@@ -265,15 +311,19 @@ class DenseCondensedQP:
         self._daqp, self._potrf, self._trtrs = daqp, lapack.dpotrf, lapack.dtrtrs
         self.fn = fn
         self.nv, self.nc, self.nw = layout["nv"], layout["nc"], nw
+        self.nvd, self.ne = layout["nvd"], layout["ne"]
         self.S, self.I = layout["S"], layout["I"]
         self.stagewise = layout["stagewise"]
         self.settings = dict(settings or {})
-        nv, nc, nS = self.nv, self.nc, self.S.size
-        # casadi's column-major outputs: rhs (nv, 1 + nv + nc) is the C-order array (1 + nv + nc, nv)
-        self.out = {"Hc": np.zeros((nv, nv)), "rhs": np.zeros((1 + nv + nc, nv)),
-                    "blower": np.zeros(nv + nc), "bupper": np.zeros(nv + nc), "MST": np.zeros((nS, nv)),
+        nv, nvd, ne, nc, nS = self.nv, self.nvd, self.ne, self.nc, self.S.size
+        # casadi's column-major outputs: rhs (nvd, 1 + nvd + nc) is the C-order array (1 + nvd + nc, nvd)
+        self.out = {"Hc": np.zeros((nvd, nvd)), "rhs": np.zeros((1 + nvd + nc, nvd)), "De": np.zeros(ne),
+                    "ge": np.zeros(ne), "AceT": np.zeros((nc, ne)),
+                    "blower": np.zeros(nv + nc), "bupper": np.zeros(nv + nc), "MST": np.zeros((nS, nvd)),
                     "mS": np.zeros(nS), "J": np.zeros(1)}
         self._eye = np.eye(nv)
+        self._A = np.zeros((nvd + nc, nv))  # DAQP's general rows: [0, R^-1; Ac_e / sqrt(De), Ac_d R^-1]
+        self._f = np.zeros(nv)
         self._buf, self._eval = fn.buffer()
         for i, name in enumerate(fn.name_out()):
             self._buf.set_res(i, memoryview(self.out[name].reshape(-1)))
@@ -297,7 +347,12 @@ class DenseCondensedQP:
         ``d`` is None when the Hessian is not positive definite or DAQP reports no solution (then
         the workspace is reset: no hot start from it).
         """
-        o = self.out
+        o, ne, nvd = self.out, self.ne, self.nvd
+        De = o["De"]
+        if ne and not (np.all(De > 0.0) and np.all(np.isfinite(De))):
+            self.reset()
+            return None, {"return_status": "static block not positive definite", "success": False,
+                          "iter_count": -1}
         R, info = self._potrf(o["Hc"], lower=0, clean=1)  # Hc = R'R, R upper
         if info != 0:
             self.reset()
@@ -307,21 +362,30 @@ class DenseCondensedQP:
         if info != 0:
             self.reset()
             return None, {"return_status": f"dtrtrs {info}", "success": False, "iter_count": -1}
-        Xt = X.T  # C-order (1 + nv + nc, nv)
-        ft, M = Xt[0], Xt[1:]
+        Xt = X.T  # C-order (1 + nvd + nc, nvd)
+        sD = np.sqrt(De)
+        f, M = self._f, self._A
+        f[:ne] = o["ge"] / sD
+        f[ne:] = Xt[0]
+        M[:, ne:] = Xt[1:]
+        M[nvd:, :ne] = o["AceT"] / sD
         lo = np.maximum(o["blower"], -DAQP_INF)
         up = np.minimum(o["bupper"], DAQP_INF)
+        lo[:ne] *= sD  # simple bounds on y_e = sqrt(De) du_e
+        up[:ne] *= sD
         if self._model is None:
             self._model = self._daqp.Model()
             self._model.settings = {**self._model.settings, **self.settings}
-            flag, _ = self._model.setup(self._eye, ft, M, up, lo)
+            flag, _ = self._model.setup(self._eye, f, M, up, lo)
             if flag < 0:
                 self._model = None
                 return None, {"return_status": f"daqp setup {flag}", "success": False, "iter_count": -1}
         else:
-            self._model.update(H=self._eye, f=ft, A=M, bupper=up, blower=lo)
+            self._model.update(H=self._eye, f=f, A=M, bupper=up, blower=lo)
         y, _f, flag, info = self._model.solve()
-        du, _ = self._trtrs(R, y, lower=0, trans=0)
+        du = np.empty(self.nv)
+        du[:ne] = y[:ne] / sD
+        du[ne:], _ = self._trtrs(R, y[ne:], lower=0, trans=0)
         ok = flag in DAQP_SOLVED and bool(np.all(np.isfinite(du)))
         st = {"return_status": f"daqp {flag}", "success": ok, "iter_count": int(info.get("iterations", -1))}
         if not ok:
@@ -330,9 +394,10 @@ class DenseCondensedQP:
         return self.step(du), st
 
     def step(self, du: np.ndarray) -> np.ndarray:
-        """The sparse QP's step ``d`` (nw,) from the dense solution ``du`` (nv,): ``d_S = MS du + mS``."""
+        """The sparse QP's step ``d`` (nw,) from the dense solution ``du`` (nv,, order ``(du_e, du_d)``):
+        ``d_S = MS du_d + mS``."""
         d = np.empty(self.nw)
-        d[self.S] = self.out["MST"] @ du + self.out["mS"]  # MST's buffer is MS (nS, nv) in C order
+        d[self.S] = self.out["MST"] @ du[self.ne:] + self.out["mS"]  # MST's buffer is MS (nS, nvd) in C order
         d[self.I] = du
         return d
 
