@@ -226,3 +226,40 @@ def test_agile_eight_two_laps_without_a_fall():
     assert np.all(np.diff(tau) >= 0)
     assert tau[-1] >= 2 * ref.period
     assert _distance_to_path(ds, ref, tau[-1] + 1.0).max() < 0.5
+
+
+@pytest.mark.parametrize("cap", [1, 30])
+def test_failed_qp_goes_to_the_capped_backup_and_a_failed_backup_is_a_flagged_fallback(cap):
+    """The first QP fails (forced): the second solver (proxqp) re-solves it within
+    `PathFollowingOptions.backup_max_iter` outer iterations.  This QP (eight-path, N = 10, 0.2 m off)
+    needs 11-15 proxqp iterations: with a cap of 1 the second try stops (PROXQP_MAX_ITER_REACHED) and
+    the step is a flagged, counted fallback with a finite control in the limits; with the default cap
+    it is solved.  Under the former cap of 1000 a QP on which proxqp does not converge ran ~100 s CPU
+    (0.1 s per iteration, docs of `backup_max_iter`): the cap is what bounds the second try."""
+    _, ref, x0 = _scenario("eight-path")
+    opts = NMPCOptions(horizon=10)
+    c = NMPCPathFollowing(PRED, ref, opts, PathFollowingOptions(backup_max_iter=cap))
+    assert PathFollowingOptions().backup_max_iter == 30
+    c.reset(0.0, x0)
+    pb = c.problem
+    first = type(pb).rti_step
+
+    def failing_first(w, p, qp=None):
+        return (None, {"status": "forced failure", "success": False}) if qp is None else first(pb, w, p, qp=qp)
+    pb.rti_step = failing_first
+    x = x0.copy()
+    x[1] += 0.2
+    u, info = c.step(0.02, x)
+    assert info["backup_qp"]
+    if cap == 1:
+        assert info["fallback"] and not info["success"] and info["failures"] == 1
+        assert "PROXQP_MAX_ITER_REACHED" in info["status"], info["status"]
+    else:
+        assert info["success"] and not info["fallback"], info["status"]
+        assert "PROXQP_SOLVED" in info["status"]
+    assert np.all(np.isfinite(u)) and np.all(u >= opts.limits.u_lower) and np.all(u <= opts.limits.u_upper)
+
+
+def test_backup_max_iter_is_validated():
+    with pytest.raises(ConfigError, match="backup_max_iter"):
+        PathFollowingOptions(backup_max_iter=0)

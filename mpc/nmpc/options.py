@@ -168,10 +168,14 @@ class NMPCOptions:
         Iteration cap of mode "nlp".
     substeps : int
         RK4 steps per interval.  The lateral tire mode is stiff at low speed (eigenvalue about
-        ``-730/v_rx`` 1/s: -146 at 5 m/s, -42 at 12 m/s), and RK4 is stable only for
-        ``|lambda| h < 2.78``; with one step of 0.05 s the prediction diverges below ~13 m/s
-        (``|eig(A_d)| = 75`` at 5 m/s, where the exact value is 1.2).  The default 4 (h = 12.5 ms)
-        is stable above ~3.3 m/s.  With ``integrator="radau"``: Radau IIA steps per interval.
+        ``-750/v_rx`` 1/s: the model Jacobian on the straight run, smooth and coupled-smooth tires,
+        gives -252 at 3 m/s, -153 at 5 m/s), and RK4 is stable only for ``|lambda| h < 2.785``;
+        with one step of 0.05 s the prediction diverges below ~13 m/s (``|eig(A_d)| = 75`` at
+        5 m/s, where the exact value is 1.2).  The default 4 (h = 12.5 ms) is stable above
+        ~3.4 m/s: the largest ``|R(h lambda)|`` of RK4 over the Jacobian's eigenvalues is 1.14 at
+        3.3 m/s and 1.07 at 3.35 m/s (the stiff mode; the exact map's largest is the capsize mode's
+        1.046), 1.046 from 3.4 m/s on; 9.9 at 2 m/s (issue 16: not stable down to ~2 m/s).
+        With ``integrator="radau"``: Radau IIA steps per interval.
     integrator : {"rk4", "radau"}
         The prediction's interval map (NLP dynamics and RTI sensitivities).  "rk4": ``substeps``
         explicit RK4 steps (`singletrack.codegen.rk4_sensitivities`).  "radau": ``substeps`` steps
@@ -342,6 +346,19 @@ class PathFollowingOptions:
         agile-eight (N = 40, seed 0, hard roll bound): OSQP reached its 4000 iterations on most steps
         from t = 1.9 s, and proxqp solved about half of those QPs.  With the soft bounds the second
         try ran on 1 of 993 steps of two agile-eight laps (bench/nmpc_path.py), and made it succeed.
+    backup_max_iter : int
+        Iteration cap of the second try when it is proxqp (its outer iterations; OSQP keeps 20000
+        iterations of ~20 us, other plugins their own caps): what bounds its time, since casadi's
+        interface offers no time limit for proxqp (and proxqp's inner loop keeps its own cap of
+        1500).  Measured (issue 16) on the path-following QP at which the second try had run for
+        more than 5 minutes (agile-eight,
+        ``qpsol="daqp-condensed"`` with RK4, N = 40: 650 variables; OSQP at its iteration cap):
+        about 0.1 s CPU per proxqp iteration (cap 5: 0.53 s, 20: 2.4 s, 50: 4.9 s, 100: 9.3 s, all
+        without a solution), so the former cap of 1000 meant ~100 s CPU per step.  On a nominal
+        eight-path QP (N = 10) proxqp needs 11-15 iterations (cap 10: not solved; 15: solved,
+        tests/test_nmpc_path.py).  Default 30: twice that, and a failed second try on the QP above
+        ends within ~3 s CPU (not within the 20 ms period: a bound, not real time) as a flagged
+        fallback.
     s0 : float or None
         Initial path parameter; None: the projection of the initial position on the path, searched
         over ``[0, search_span]``.
@@ -362,6 +379,7 @@ class PathFollowingOptions:
     progress_acceleration: float = 1.0
     slack_weight: float = 1e4
     backup_qpsol: str | None = "proxqp"
+    backup_max_iter: int = 30
     s0: float | None = None
     search_span: float | None = None
     reproject_window: float = 2.0
@@ -379,6 +397,7 @@ class PathFollowingOptions:
         if bq is not None and not (isinstance(bq, str) and ca.has_conic(bq)):
             raise ConfigError(f"PathFollowingOptions.backup_qpsol = {self.backup_qpsol!r}; accepted: None or an "
                               "available casadi.conic plugin, e.g. 'proxqp', 'osqp', 'daqp'")
+        integer("PathFollowingOptions.backup_max_iter", self.backup_max_iter, minimum=1)
         if self.s0 is not None:
             finite("PathFollowingOptions.s0", self.s0)
         if self.search_span is not None:

@@ -76,6 +76,7 @@ of `PathFollowingOptions` replace them); the other weights are.
 from __future__ import annotations
 
 import math
+import time
 
 import casadi as ca
 import numpy as np
@@ -101,11 +102,22 @@ NPAR = 8  # per-node path parameters: s_bar, X, Y, X', Y', X'', Y'', unwrapped h
 #: the slip-ratio bounds and 2 rad past the roll bound (an infeasible QP), which this catches.
 BOUND_TOLERANCE_FACTOR = 10.0
 
-_BACKUP_QP_OPTIONS = {
-    "proxqp": {"proxqp": {"max_iter": 1000, "eps_abs": 1e-7, "backend": "sparse"}, "error_on_fail": False},
-    "osqp": {"osqp": {"verbose": False, "max_iter": 20000, "polish": True}, "error_on_fail": False},
-    "qrqp": {"print_iter": False, "print_header": False, "error_on_fail": False},
-}
+def _backup_qp_options(plugin: str, max_iter: int) -> dict:
+    """`casadi.conic` options of the second QP solver; ``max_iter`` caps proxqp's outer iterations,
+    which bounds its time (`PathFollowingOptions.backup_max_iter`; OSQP keeps 20000 iterations of
+    ~20 us, qrqp its own cap)."""
+    if plugin == "proxqp":
+        return {"proxqp": {"max_iter": int(max_iter), "eps_abs": 1e-7, "backend": "sparse"}, "error_on_fail": False}
+    if plugin == "osqp":
+        return {"osqp": {"verbose": False, "max_iter": 20000, "polish": True}, "error_on_fail": False}
+    if plugin == "qrqp":
+        return {"print_iter": False, "print_header": False, "error_on_fail": False}
+    return {"error_on_fail": False}
+
+
+#: The second solver's options at the default cap (also used by `singletrack.mpc.nmpc.multistage`).
+_BACKUP_QP_OPTIONS = {k: _backup_qp_options(k, PathFollowingOptions.backup_max_iter)
+                      for k in ("proxqp", "osqp", "qrqp")}
 
 
 def contouring_lag_errors(X, Y, P, dP, ddP, delta=0.0):
@@ -316,7 +328,7 @@ class NMPCPathFollowing(MotorcycleParts, NMPC):
             qd = self.problem.qp_data
             self._backup_qp = ca.conic("nmpc_path_qp_backup", po.backup_qpsol,
                                        {"h": qd.sparsity_out(0), "a": qd.sparsity_out(2)},
-                                       _BACKUP_QP_OPTIONS.get(po.backup_qpsol, {"error_on_fail": False}))
+                                       _backup_qp_options(po.backup_qpsol, po.backup_max_iter))
         self.s, self.v_s = float("nan"), float("nan")
 
     def _dynamics(self) -> ca.Function:
@@ -407,9 +419,11 @@ class NMPCPathFollowing(MotorcycleParts, NMPC):
         st["backup_qp"] = False
         if w_new is None and self._backup_qp is not None:
             first = st["status"]
+            c0 = time.process_time()
             w_new, st = self._checked(pb.rti_step(w, pval, qp=self._backup_qp))
             st["status"] = f"{self.options.qpsol}: {first}; {self.path_options.backup_qpsol}: {st['status']}"
             st["backup_qp"] = True
+            st["backup_qp_cpu"] = time.process_time() - c0
         return w_new, st
 
     def _checked(self, result: tuple[np.ndarray | None, dict]) -> tuple[np.ndarray | None, dict]:
