@@ -340,7 +340,14 @@ def goal(args) -> None:
               f"{1e3 * r['qp_data_cpu_median_s']:6.3f} ms  qp cpu {1e3 * r['qp_cpu_median_s']:6.3f} ms  "
               f"max |plan - rti_osqp's| {r['max_plan_difference']:.1e}" + "".join(
                   f"  {k.split('_over_this_')[1]} {v:.2f}x" for k, v in r.items() if "_over_this_" in k))
+    ratios = {n: r["step_cpu_median_s"] / pair["rti_osqp"]["step_cpu_median_s"] for n, r in pair.items()}
+    print("paired step cpu median / rti_osqp's (same QPs; <= 0.5 is the goal on agile-eight): "
+          + ", ".join(f"{n} {v:.3f}" for n, v in ratios.items()))
+    closed = {n: [rep[n][f"cpu_step_over_{base}"] for rep in reps] for n in variants}
+    print(f"closed-loop cpu median step / {base}'s per repeat: "
+          + "; ".join(f"{n} " + ", ".join(f"{v:.3f}" for v in vs) for n, vs in closed.items()))
     out = {"scenario": args.scenario, "base": base, "repeats": reps, "paired": pair,
+           "paired_step_cpu_over_rti_osqp": ratios, "closed_loop_cpu_step_over_base": closed,
            "load_average": list(__import__("os").getloadavg()),
            "machine": "2 cores shared with other jobs; process CPU time; OPENBLAS_NUM_THREADS="
                       + str(__import__("os").environ.get("OPENBLAS_NUM_THREADS"))}

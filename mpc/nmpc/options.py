@@ -356,9 +356,9 @@ class PathFollowingOptions:
         about 0.1 s CPU per proxqp iteration (cap 5: 0.53 s, 20: 2.4 s, 50: 4.9 s, 100: 9.3 s, all
         without a solution), so the former cap of 1000 meant ~100 s CPU per step.  On a nominal
         eight-path QP (N = 10) proxqp needs 11-15 iterations (cap 10: not solved; 15: solved,
-        tests/test_nmpc_path.py).  Default 30: twice that, and a failed second try on the QP above
-        ends within ~3 s CPU (not within the 20 ms period: a bound, not real time) as a flagged
-        fallback.
+        tests/test_nmpc_path.py).  Default 30: twice that; a failed second try on the QP above
+        ends after 4.7 s CPU (measured at load 13 on 2 cores; not within the 20 ms period: a bound,
+        not real time) as a flagged fallback.
     s0 : float or None
         Initial path parameter; None: the projection of the initial position on the path, searched
         over ``[0, search_span]``.
