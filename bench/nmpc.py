@@ -87,15 +87,12 @@ def _stats(v) -> dict:
     return {"median": float(np.median(v)), "p95": float(np.percentile(v, 95)), "max": float(v.max())}
 
 
-def run(name: str, options: NMPCOptions, t_final: float, cls=NMPCTracking, progress: str | None = None,
-        creep: bool = False) -> dict:
+def run(name: str, options: NMPCOptions, t_final: float, cls=NMPCTracking, progress: str | None = None) -> dict:
     """One closed loop of controller class ``cls``; per-step times of the solver call (wall, and CPU of this process), s.
 
     Prints a line when the build starts and ends and every 50 closed-loop steps (``progress``: the
     label; default mode/qpsol)."""
-    # the start: on the reference at its speed (steady turn), or with ``creep`` the scenario's own
-    # start (agile-eight: 0.1 m/s, as `singletrack compare` runs it)
-    spec = scenarios.SCENARIOS[name] if creep else replace(scenarios.SCENARIOS[name], v0=None)
+    spec = replace(scenarios.SCENARIOS[name], v0=None)  # on the reference at its speed, as `singletrack compare`
     plant = motorcycle(tire=spec.tire)
     reference = scenarios.scenario_reference(name)
     x0 = scenarios.scenario_initial_state(plant, reference, spec)
@@ -322,7 +319,7 @@ def goal(args) -> None:
         base = "rti_v1"
     reps, last = [], {}
     for rep in range(args.repeats):
-        runs = {n: run(args.scenario, o, args.rti_time, classes[n], progress=f"repeat {rep} {n}", creep=args.creep)
+        runs = {n: run(args.scenario, o, args.rti_time, classes[n], progress=f"repeat {rep} {n}")
                 for n, o in variants.items()}
         for n, r in runs.items():
             print(f"repeat {rep} " + _line(n, r))
@@ -349,7 +346,7 @@ def goal(args) -> None:
     closed = {n: [rep[n][f"cpu_step_over_{base}"] for rep in reps] for n in variants}
     print(f"closed-loop cpu median step / {base}'s per repeat: "
           + "; ".join(f"{n} " + ", ".join(f"{v:.3f}" for v in vs) for n, vs in closed.items()))
-    out = {"scenario": args.scenario, "creep": args.creep, "base": base, "repeats": reps, "paired": pair,
+    out = {"scenario": args.scenario, "base": base, "repeats": reps, "paired": pair,
            "paired_step_cpu_over_rti_osqp": ratios, "closed_loop_cpu_step_over_base": closed,
            "load_average": list(__import__("os").getloadavg()),
            "machine": "2 cores shared with other jobs; process CPU time; OPENBLAS_NUM_THREADS="
@@ -362,8 +359,7 @@ def goal(args) -> None:
             if k.endswith("error") or k.endswith("error_max"):
                 print(f"{k:22s} " + " ".join(f"{n}={e:.1e}" for n, e in zip(out["discretization"]["states"], v)))
     print("load average", out["load_average"])
-    tag = f"{args.scenario}_creep" if args.creep else args.scenario
-    save_json(out, Path(__file__).resolve().parent / "results" / f"nmpc_goal_{tag}.json")
+    save_json(out, Path(__file__).resolve().parent / "results" / f"nmpc_goal_{args.scenario}.json")
 
 
 def main() -> None:
@@ -376,9 +372,6 @@ def main() -> None:
     ap.add_argument("--v1-commit", default="89e5a33", help="git commit of the first NMPCTracking")
     ap.add_argument("--goal", action="store_true", help="only the speed goal's variants (old path, OSQP, DAQP)")
     ap.add_argument("--substeps", type=int, nargs="*", default=[2], help="--goal: DAQP also with these RK4 substeps")
-    ap.add_argument("--creep", action="store_true",
-                    help="--goal: start as the scenario does (agile-eight: 0.1 m/s) instead of on the reference "
-                         "at its speed")
     ap.add_argument("--skip", nargs="*", default=[], help="--goal: leave these variants out (e.g. rti_daqp)")
     ap.add_argument("--radau", type=int, nargs="*", default=[2],
                     help="--goal: DAQP also with Radau IIA (2 stages) of these steps per interval")
