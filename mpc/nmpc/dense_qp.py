@@ -53,6 +53,13 @@ but the compiled function took 1.60-1.70 against 1.37-1.53 ms (radau, eight-trac
 150 recorded points, alternated in one process, load ~12): the 40 map lengths and the zero padding
 cost more than the skipped flops.
 
+Issue 16's sixth session: the *static* inputs (`_static_inputs`: no column in the dynamics' Jacobian,
+no Hessian entry off their diagonal, e.g. the slacks of soft constraints) are split off: the
+condensing and the Cholesky run on the other inputs only, the static ones have the diagonal block
+``De`` and are DAQP's simple bounds.  The path follower on agile-eight (160 of N nu = 240 inputs
+dynamic): Cholesky 0.55 -> 0.30 ms, triangular solve 2.14 -> 1.15 ms on recorded points; the same
+steps as the sparse QP's (OSQP) to 2e-6.
+
 A condensed Hessian that is not numerically positive definite (``dpotrf`` fails) or a DAQP failure
 re-solves the same QP sparse with the problem's OSQP (``info["sparse_fallback"]``): on the
 path-following NMPC on agile-eight with 4 RK4 substeps the predicted dynamics near 3 m/s are
