@@ -43,6 +43,8 @@ def main() -> None:
                        robustness=not a.no_robustness)
     out = {"variant": a.variant, "nmpc_options": repr(o.nmpc), "wall_s": time.perf_counter() - t0,
            "cpu_s": time.process_time() - c0, "load_average": list(os.getloadavg()), "scenarios": {}}
+    if a.scenario != "all":  # one scenario: run_compare returns its comparison itself
+        data = {a.scenario: data}
     for name, comp in data.items():
         if not isinstance(comp, dict) or "nmpc" not in comp:
             continue
@@ -53,8 +55,6 @@ def main() -> None:
         print(name, json.dumps({k: m.get(k) for k in ("rms_position_error_m", "max_position_error_m", "fallbacks",
                                                          "robustness_success_rate", "solve_time_median_s")}),
               flush=True)
-    if a.scenario != "all":
-        data = {a.scenario: data}
     path = Path(__file__).resolve().parent / "results" / f"nmpc_compare_{tag}.json"
     path.parent.mkdir(exist_ok=True)
     path.write_text(json.dumps(out, indent=2, default=str))
