@@ -8,17 +8,23 @@ How a campaign runs
 2. It connects to dask: a `distributed.LocalCluster` by default, with ``workers`` worker
    processes (default: the machine's cores) of one thread each, since CasADi's solvers are
    single-threaded; or an existing scheduler at ``scheduler="tcp://HOST:8786"``.
-3. It keeps a window of cases in flight (`DEFAULT_WINDOW_PER_THREAD` per worker thread; the
-   scheduler's queue stays short, so a kill loses at most the cases in the window, and they are
-   re-run on resume).  Each case runs `execute` on a worker, which calls the case function and
-   returns a `Record`; the driver commits it (one transaction) and only then counts the case
-   done.  A SIGKILL at any moment leaves every committed record whole and no half record: a
-   resume re-runs exactly the cases without a record.
+3. It keeps a window of tasks in flight.  By default each task is a *chunk* of cases
+   (`singletrack.analysis.campaign.chunks`): as many as take about ``target_task_s`` (0.5 s) by
+   the case times measured so far, fewer near the end, one when cases are long.  The worker runs
+   the chunk's cases in order and streams each record to the driver as its case ends; the driver
+   commits each record (one transaction) and only then counts the case done.  A SIGKILL at any
+   moment leaves every committed record whole and no half record: a resume re-runs exactly the
+   cases without a record (at most the window's chunks).  ``chunking=False`` runs one task per
+   case whose result is its record (the engine before chunks, kept for the benchmark).
 4. A case function that raises gives a ``"failed"`` record with its traceback; the campaign
-   goes on.  A worker that dies mid-case (segfault, OOM, ``os._exit``): the scheduler gives the
-   case to another worker once (``distributed.scheduler.allowed-failures = 1`` on a local
-   cluster; start an external scheduler with ``DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=1``
-   for the same rule), then it is recorded as failed with the `KilledWorker` error.
+   (and the rest of its chunk) goes on.  A worker that dies mid-case (segfault, OOM,
+   ``os._exit``): the case is run once more, alone, then recorded as failed with the
+   `KilledWorker` error; the chunk's cases after it are re-queued (``Record.attempts`` counts the
+   runs).  With chunks the engine counts the deaths itself and sets the local cluster's
+   ``distributed.scheduler.allowed-failures`` to 0; without, dask retries
+   (``allowed-failures = 1``).  On an external scheduler started with
+   ``DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=0`` the rule is the same; with ``a > 0`` dask
+   re-runs a lost task ``a`` times before the engine's own retry.
 
 Case functions
 --------------
@@ -49,17 +55,21 @@ from pathlib import Path
 from distributed.diagnostics.plugin import WorkerPlugin
 
 from singletrack._validate import integer, positive
+from singletrack.analysis.campaign.chunks import DEFAULT_MAX_CHUNK, DEFAULT_TARGET_TASK_S, ChunkDriver, ChunkSizer
 from singletrack.analysis.campaign.spec import Case, cases_fingerprint
 from singletrack.analysis.campaign.store import STATUS_DONE, STATUS_FAILED, STORE_NAME, Record, RecordStore
 from singletrack.analysis.campaign.summary import SummaryWriter
 from singletrack.errors import ConfigError
 
 __all__ = ["CaseOutput", "CampaignResult", "execute", "connect", "run_campaign", "fn_name",
-           "DEFAULT_WINDOW_PER_THREAD", "DEFAULT_CONNECT_TIMEOUT_S", "LOCAL_CLUSTER_CONFIG"]
+           "DEFAULT_WINDOW_PER_THREAD", "DEFAULT_CHUNK_WINDOW_PER_THREAD", "DEFAULT_CONNECT_TIMEOUT_S",
+           "LOCAL_CLUSTER_CONFIG"]
 
-#: Cases in flight per worker thread: one running, one or two queued on its worker, so a worker
-#: never waits on the driver between cases, and a kill of the driver loses at most this many.
+#: Cases in flight per worker thread without chunks: one running, one or two queued on its worker, so
+#: a worker never waits on the driver between cases, and a kill of the driver loses at most this many.
 DEFAULT_WINDOW_PER_THREAD = 3
+#: Chunks in flight per worker thread: one running, one queued on its worker.
+DEFAULT_CHUNK_WINDOW_PER_THREAD = 2
 #: Seconds to wait for an external scheduler before `ConfigError`.
 DEFAULT_CONNECT_TIMEOUT_S = 10.0
 #: dask settings of the local cluster (an external one keeps its own).  Dask's defaults sample every
@@ -68,9 +78,12 @@ DEFAULT_CONNECT_TIMEOUT_S = 10.0
 #: system every 0.5 s (both in the driver's process); idle, measured: ~4 % of a core per worker and
 #: 4-6 % in the driver, on the 2 cores the workers use.  A campaign reads none of it; the memory
 #: monitor that restarts a worker past its memory limit stays on, once a second.
+#: The scheduler's logs keep 16 entries per topic, not 1000: the record events of a chunked campaign
+#: (`singletrack.analysis.campaign.chunks`) would otherwise stay in the driver's memory.
 LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False,
                         "distributed.worker.memory.monitor-interval": "1s",
-                        "distributed.admin.system-monitor.interval": "2s"}
+                        "distributed.admin.system-monitor.interval": "2s",
+                        "distributed.admin.low-level-log-length": 16}
 
 _log = logging.getLogger(__name__)
 
@@ -156,11 +169,13 @@ class _Preload(WorkerPlugin):
 
 @contextlib.contextmanager
 def connect(workers: int | None = None, scheduler: str | None = None, *,
-            timeout_s: float = DEFAULT_CONNECT_TIMEOUT_S, cluster_config: dict | None = None) -> Iterator:
+            timeout_s: float = DEFAULT_CONNECT_TIMEOUT_S, cluster_config: dict | None = None,
+            allowed_failures: int = 1) -> Iterator:
     """A `distributed.Client`: on a new `LocalCluster` of ``workers`` single-thread processes, or on ``scheduler``.
 
     ``cluster_config``: dask settings of the local cluster (default `LOCAL_CLUSTER_CONFIG`; ``{}``
-    keeps dask's defaults).
+    keeps dask's defaults).  ``allowed_failures``: the local scheduler's retries of a task whose
+    worker died (0 when the engine counts them itself, with chunks).
 
     Raises
     ------
@@ -185,7 +200,8 @@ def connect(workers: int | None = None, scheduler: str | None = None, *,
     n = integer("workers", workers if workers is not None else (os.cpu_count() or 1), minimum=1)
     # dashboard_address ":0": the scheduler's HTTP routes on a free port (8787 may be another cluster's)
     config = LOCAL_CLUSTER_CONFIG if cluster_config is None else dict(cluster_config)
-    with dask.config.set({**config, "distributed.scheduler.allowed-failures": 1}):
+    af = integer("allowed_failures", allowed_failures, minimum=0)
+    with dask.config.set({**config, "distributed.scheduler.allowed-failures": af}):
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
                                silence_logs=logging.ERROR)
     try:
@@ -234,7 +250,8 @@ def run_campaign(fn: Callable, cases: Sequence[Case], out: str | Path, *, worker
                  extra_summary: dict | None = None, preload: tuple[str, ...] = (),
                  worker_plugins: Sequence[WorkerPlugin] = (),
                  on_record: Callable[[Record], None] | None = None,
-                 cluster_config: dict | None = None) -> CampaignResult:
+                 cluster_config: dict | None = None, chunking: bool = True,
+                 target_task_s: float = DEFAULT_TARGET_TASK_S, max_chunk: int = DEFAULT_MAX_CHUNK) -> CampaignResult:
     """Run ``fn`` on every case on dask and store one record per case in ``out/records.sqlite``.
 
     Parameters
@@ -272,13 +289,18 @@ def run_campaign(fn: Callable, cases: Sequence[Case], out: str | Path, *, worker
         Called with each committed record (on the driver).
     cluster_config : dict, optional
         dask settings of the local cluster (`connect`; default `LOCAL_CLUSTER_CONFIG`).
+    chunking : bool
+        Several cases per dask task, sized from the measured case times (module docstring,
+        `singletrack.analysis.campaign.chunks`); False: one task per case (the engine before chunks).
+    target_task_s : float
+        With chunks: the work per task aimed at, s.
+    max_chunk : int
+        With chunks: at most this many cases per task (1: one case per task, still streamed).
 
     Returns
     -------
     CampaignResult
     """
-    from distributed import as_completed
-
     t_start = time.perf_counter()
     cases = list(cases)
     for c in cases:
@@ -323,7 +345,9 @@ def run_campaign(fn: Callable, cases: Sequence[Case], out: str | Path, *, worker
         ran = 0
         t_first: list[float] = []  # first submission of this run
         t_last = [0.0]  # latest committed record
-        with connect(workers, scheduler, timeout_s=connect_timeout_s, cluster_config=cluster_config) as client:
+        sizer = ChunkSizer(1, target_task_s, max_chunk) if chunking else None  # validated before connecting
+        with connect(workers, scheduler, timeout_s=connect_timeout_s, cluster_config=cluster_config,
+                     allowed_failures=0 if chunking else 1) as client:
             if preload:
                 client.register_plugin(_Preload(tuple(preload)))
             for plugin in worker_plugins:
@@ -331,37 +355,11 @@ def run_campaign(fn: Callable, cases: Sequence[Case], out: str | Path, *, worker
             n_threads = sum(client.nthreads().values()) or 1
             address = client.scheduler.address
             writer.write(summary(n_threads, address), force=True)
-            window = DEFAULT_WINDOW_PER_THREAD * n_threads
             token = uuid.uuid4().hex[:8]
-            queue = iter(todo)
-            by_key: dict[str, Case] = {}
-            serial = itertools.count()
-            ac = as_completed()
-
-            def submit_next() -> bool:
-                case = next(queue, None)
-                if case is None:
-                    return False
-                fut = client.submit(execute, fn, case, key=f"case-{token}-{next(serial)}", pure=False)
-                by_key[fut.key] = case
-                ac.add(fut)
-                return True
-
-            t_first.append(time.perf_counter())
-            for _ in range(window):
-                if not submit_next():
-                    break
             with _progress(progress, len(cases), len(cases) - len(todo)) as advance:
-                for fut in ac:
-                    case = by_key.pop(fut.key)
-                    if fut.status == "finished":
-                        try:
-                            record = fut.result()
-                        except Exception:  # the result could not be brought back: a failed case
-                            record = _failed_record(fn, case, fut)
-                    else:
-                        record = _failed_record(fn, case, fut)
-                    fut.release()
+
+                def commit(record: Record) -> None:
+                    nonlocal ran
                     if store.put(record):
                         t_last[0] = time.perf_counter()
                         counts["done" if record.status == STATUS_DONE else "failed"] += 1
@@ -370,13 +368,60 @@ def run_campaign(fn: Callable, cases: Sequence[Case], out: str | Path, *, worker
                             tally.add(record)
                         if on_record is not None:
                             on_record(record)
-                    submit_next()
                     advance(record)
-                    if writer.due():  # the summary queries the store (duplicates): build it only to write it
+                    if writer.due():  # build the summary only to write it
                         writer.write(summary(n_threads, address))
-            final = summary(n_threads, address)
+
+                t_first.append(time.perf_counter())
+                if chunking:
+                    sizer.threads = n_threads
+                    driver = ChunkDriver(client, fn, todo, commit, sizer,
+                                         DEFAULT_CHUNK_WINDOW_PER_THREAD * n_threads, token)
+                    driver.run()
+                    if scheduler:
+                        driver.clear_topic()
+                    tasks = {"chunking": True, "target_task_s": sizer.target_task_s, "tasks": len(sizer.sizes),
+                             "chunk_sizes": sizer.histogram(), "retries": driver.retries,
+                             "late_records": driver.late_records}
+                else:
+                    _drive_tasks(client, fn, todo, commit, DEFAULT_WINDOW_PER_THREAD * n_threads, token)
+                    tasks = {"chunking": False, "tasks": len(todo)}
+            final = {**summary(n_threads, address), "tasks": tasks}
             writer.write(final, force=True)
     return CampaignResult(out, final, ran)
+
+
+def _drive_tasks(client, fn: Callable, todo: Sequence[Case], commit: Callable[[Record], None], window: int,
+                 token: str) -> None:
+    """One dask task per case, whose result is its record (``chunking=False``); dask retries a dead worker's case."""
+    from distributed import as_completed
+
+    queue = iter(todo)
+    by_key: dict[str, Case] = {}
+    serial = itertools.count()
+    ac = as_completed()
+
+    def submit_next() -> None:
+        case = next(queue, None)
+        if case is not None:
+            fut = client.submit(execute, fn, case, key=f"case-{token}-{next(serial)}", pure=False)
+            by_key[fut.key] = case
+            ac.add(fut)
+
+    for _ in range(window):
+        submit_next()
+    for fut in ac:
+        case = by_key.pop(fut.key)
+        if fut.status == "finished":
+            try:
+                record = fut.result()
+            except Exception:  # the result could not be brought back: a failed case
+                record = _failed_record(fn, case, fut)
+        else:
+            record = _failed_record(fn, case, fut)
+        fut.release()
+        commit(record)
+        submit_next()
 
 
 @contextlib.contextmanager

@@ -25,7 +25,8 @@ Tables
 ``records``: ``case_id`` (primary key), ``seq`` (commit order), ``fn`` (the case function),
 ``params`` (JSON), ``seed``, ``status`` (``"done"``: the function returned; ``"failed"``: it
 raised or its worker died twice), ``metrics`` (JSON), ``wall_time_s``, ``cpu_time_s``, ``worker``, ``version``
-(of singletrack), ``traceback``, ``finished_at`` (Unix time).
+(of singletrack), ``traceback``, ``finished_at`` (Unix time), ``attempts`` (the runs the engine gave the
+case: 2 after its worker died once under it; a store written before the column existed gets it, at 1).
 ``artifacts``: ``(case_id, name)`` -> bytes, e.g. the NetCDF trajectory of a failed closed loop,
 written in the same transaction as its record.
 ``cases``: the planned cases (``case_id``, ``params``, ``seed``), written once when the campaign
@@ -64,7 +65,8 @@ CREATE TABLE IF NOT EXISTS records (
     worker TEXT,
     version TEXT,
     traceback TEXT,
-    finished_at REAL NOT NULL
+    finished_at REAL NOT NULL,
+    attempts INTEGER NOT NULL DEFAULT 1
 );
 CREATE TABLE IF NOT EXISTS artifacts (
     case_id TEXT NOT NULL,
@@ -112,6 +114,11 @@ class Record:
         The formatted exception of a failed case, else "".
     artifacts : dict of str -> bytes
         Stored in their own table, not loaded by `load_records`.
+    finished_at : float
+        Unix time the record was made.
+    attempts : int
+        How many times the engine ran the case: 1, or 2 when its first worker died under it (the
+        engine's retry; a scheduler's own retries, ``allowed-failures`` > 0, are not seen).
     """
 
     case_id: str
@@ -127,6 +134,7 @@ class Record:
     traceback: str = ""
     artifacts: dict = field(default_factory=dict)
     finished_at: float = field(default_factory=time.time)
+    attempts: int = 1
 
 
 class RecordStore:
@@ -148,6 +156,9 @@ class RecordStore:
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.execute("PRAGMA synchronous=FULL")
         self._db.executescript(_SCHEMA)
+        columns = {r[1] for r in self._db.execute("PRAGMA table_info(records)")}
+        if "attempts" not in columns:  # a store of an earlier version: one run per case
+            self._db.execute("ALTER TABLE records ADD COLUMN attempts INTEGER NOT NULL DEFAULT 1")
         row = self._db.execute("SELECT COALESCE(MAX(seq), 0) FROM records").fetchone()
         self._seq = int(row[0])
         #: case ids whose insert found a record already there (should stay empty)
@@ -205,11 +216,12 @@ class RecordStore:
             with self._transaction():
                 self._db.execute(
                     "INSERT INTO records (case_id, seq, fn, params, seed, status, metrics, wall_time_s, cpu_time_s,"
-                    " worker, version, traceback, finished_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                    " worker, version, traceback, finished_at, attempts)"
+                    " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                     (record.case_id, self._seq + 1, record.fn, json.dumps(record.params, sort_keys=True),
                      int(record.seed), record.status, json.dumps(record.metrics, sort_keys=True),
                      record.wall_time_s, record.cpu_time_s, record.worker, record.version, record.traceback,
-                     record.finished_at))
+                     record.finished_at, int(record.attempts)))
                 self._db.executemany("INSERT INTO artifacts (case_id, name, data) VALUES (?, ?, ?)",
                                      ((record.case_id, str(k), sqlite3.Binary(bytes(v)))
                                       for k, v in record.artifacts.items()))
@@ -222,9 +234,9 @@ class RecordStore:
     def records(self) -> list[Record]:
         """Every record in commit order (artifacts not loaded)."""
         rows = self._db.execute("SELECT case_id, fn, params, seed, status, metrics, wall_time_s, cpu_time_s, worker,"
-                                " version, traceback, finished_at FROM records ORDER BY seq").fetchall()
+                                " version, traceback, finished_at, attempts FROM records ORDER BY seq").fetchall()
         return [Record(r[0], r[1], json.loads(r[2]), r[3], r[4], json.loads(r[5]), r[6], r[7], r[8] or "",
-                       r[9] or "", r[10] or "", {}, r[11]) for r in rows]
+                       r[9] or "", r[10] or "", {}, r[11], int(r[12])) for r in rows]
 
     def artifact(self, case_id: str, name: str) -> bytes | None:
         row = self._db.execute("SELECT data FROM artifacts WHERE case_id = ? AND name = ?",
@@ -268,7 +280,8 @@ def _flatten(prefix: str, d: Mapping) -> dict:
 def load_records(path: str | Path):
     """The records of a store as a `pandas.DataFrame`, one row per case in commit order.
 
-    Columns: ``case_id, fn, seed, status, wall_time_s, cpu_time_s, worker, version, traceback, finished_at``,
+    Columns: ``case_id, fn, seed, status, wall_time_s, cpu_time_s, worker, version, traceback, finished_at,
+    attempts``,
     then ``params.<name>`` and ``metrics.<name>`` (nested dicts flattened with dots).  ``path``
     is the ``.sqlite`` file or the campaign directory holding it.
     """
@@ -288,7 +301,7 @@ def load_records(path: str | Path):
     rows = []
     for _, r in raw.iterrows():
         row = {k: r[k] for k in ("case_id", "fn", "seed", "status", "wall_time_s", "cpu_time_s", "worker", "version",
-                                 "traceback", "finished_at")}
+                                 "traceback", "finished_at", "attempts")}
         row.update(_flatten("params.", json.loads(r["params"])))
         row.update(_flatten("metrics.", json.loads(r["metrics"])))
         rows.append(row)
