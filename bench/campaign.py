@@ -49,6 +49,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import psutil
+
 from singletrack.analysis.campaign import (
     Case,
     SolverCachePlugin,
@@ -63,18 +65,34 @@ from singletrack.analysis.io import save_json
 RESULTS = Path(__file__).resolve().parent / "results"
 
 
-def _run(fn, cases, workers: int, preload=(), cache: bool = False, cluster_config: dict | None = None) -> dict:
+def _children_cpu_s() -> float:
+    """CPU seconds (user + system) of this process's children so far: the nannies and workers of a local cluster."""
+    total = 0.0
+    for p in psutil.Process().children(recursive=True):
+        try:
+            t = p.cpu_times()
+            total += t.user + t.system
+        except psutil.Error:  # exited meanwhile
+            pass
+    return total
+
+
+def _run(fn, cases, workers: int, preload=(), cache: bool = False, cluster_config: dict | None = None,
+         chunking: bool = True) -> dict:
     load_before = os.getloadavg()[0]
     marks = []  # (wall, driver CPU) at each committed record: the driver's CPU while cases run
+    workers_cpu = []  # the cluster's processes' CPU at the first and the last record
 
     def on_record(record):
         marks.append((time.perf_counter(), time.process_time()))
+        if len(marks) in (1, len(cases)):
+            workers_cpu.append((time.time(), _children_cpu_s()))
 
     with tempfile.TemporaryDirectory(prefix="bench-campaign-") as tmp:
         t0 = time.perf_counter()
         r = run_campaign(fn, cases, Path(tmp) / "c", workers=workers, preload=preload,
                          worker_plugins=(SolverCachePlugin(),) if cache else (), on_record=on_record,
-                         cluster_config=cluster_config)
+                         cluster_config=cluster_config, chunking=chunking)
         total = time.perf_counter() - t0
         df = load_records(Path(tmp) / "c")
     (w0, c0), (w1, c1) = marks[0], marks[-1]
@@ -82,7 +100,20 @@ def _run(fn, cases, workers: int, preload=(), cache: bool = False, cluster_confi
     cpu = float(df["cpu_time_s"].sum())
     cw = float(r.summary["cases_wall_s"])
     reused = df["metrics.controller_reused"] if "metrics.controller_reused" in df else None
+    # the cases' CPU after the first record (a case running then counts by the share of its wall time after it)
+    t_mark = workers_cpu[0][0] if workers_cpu else 0.0
+    ends, walls, cpus = df["finished_at"], df["wall_time_s"].fillna(0.0), df["cpu_time_s"].fillna(0.0)
+    share = ((ends - (ends - walls).clip(lower=t_mark)).clip(lower=0.0) / walls.where(walls > 0, 1.0)).clip(upper=1.0)
+    cpu_in_window = float((cpus * share).sum())
+    tasks = r.summary.get("tasks", {})
     return {"workers": workers, "solver_cache": cache, "cases": len(cases), "cases_wall_s": cw, "total_s": total,
+            "chunking": chunking, "tasks": tasks.get("tasks"), "chunk_sizes": tasks.get("chunk_sizes"),
+            # the driver's CPU per committed record (client, scheduler, store), ms
+            "driver_cpu_ms_per_case": 1e3 * (c1 - c0) / (len(marks) - 1) if len(marks) > 1 else None,
+            # CPU of the nannies and workers between the first and the last record outside the case functions
+            # (task handling, events, heartbeats, idle loops), per case, ms
+            "workers_cpu_outside_cases_ms_per_case": (1e3 * (workers_cpu[-1][1] - workers_cpu[0][1] - cpu_in_window)
+                                                      / (len(cases) - 1)) if len(workers_cpu) == 2 else None,
             "cluster_config": "dask defaults" if cluster_config == {} else "LOCAL_CLUSTER_CONFIG",
             # driver process (client, scheduler, nannies) CPU between the first and last record, per wall second
             "driver_cpu_share_of_a_core": (c1 - c0) / (w1 - w0) if w1 > w0 else None,
@@ -100,6 +131,14 @@ def _run(fn, cases, workers: int, preload=(), cache: bool = False, cluster_confi
             "successes": int(df.get("metrics.success", []).sum()) if "metrics.success" in df else None}
 
 
+def _med(rs, key="cases_wall_s"):
+    return statistics.median(r[key] for r in rs)
+
+
+def _fmt(xs, digits=2):
+    return ", ".join(f"{x:.{digits}f}" for x in xs)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--cases", type=int, default=40)
@@ -109,114 +148,144 @@ def main(argv=None) -> int:
     ap.add_argument("--controllers", default="nmpc,eic")
     ap.add_argument("--nmpc-horizon", type=int, default=20)
     ap.add_argument("--probe-cases", type=int, default=200)
-    ap.add_argument("--dask-defaults", action=argparse.BooleanOptionalAction, default=True,
-                    help="also run with dask's default cluster settings (the previous engine)")
+    ap.add_argument("--unchunked", action=argparse.BooleanOptionalAction, default=True,
+                    help="also run the engine without chunks (one dask task per case: the previous engine)")
+    ap.add_argument("--dask-defaults", action=argparse.BooleanOptionalAction, default=False,
+                    help="also run with dask's default cluster settings (chunked)")
     args = ap.parse_args(argv)
+    for name in ("cases", "repeats", "nmpc_horizon", "probe_cases"):
+        if getattr(args, name) < 1:
+            ap.error(f"--{name.replace('_', '-')} = {getattr(args, name)}; accepted: an integer >= 1")
+    if not args.t_final > 0:
+        ap.error(f"--t-final = {args.t_final}; accepted: > 0 s")
 
     controllers = tuple(args.controllers.split(","))
     cases = robustness_cases("eight-tracking", controllers, args.cases // len(controllers), 0, args.t_final,
                              nmpc_horizon=args.nmpc_horizon if "nmpc" in controllers else None)
-    runs = {1: [], 2: []}
-    old = []  # 1 worker without the solver cache: the previous behaviour
     pre = ("singletrack.analysis.compare",)
+    # lean: the engine (solver cache, LOCAL_CLUSTER_CONFIG, chunks); unchunked: the same, one task per case
+    # (the previous engine); defaults: chunked on dask's default cluster settings; old: 1 worker, unchunked,
+    # no solver cache (every case builds its controller)
+    runs = {v: {1: [], 2: []} for v in ("lean", "unchunked", "defaults", "old")}
 
-    def show(rep, r):
-        print(f"repeat {rep}: {r['workers']} worker(s), cache {r['solver_cache']}: {r['cases_wall_s']:.1f} s for "
-              f"{r['cases']} cases (start-up {r['startup_s']:.1f} s), case median {r['case_wall_median_s']:.2f} s, "
-              f"case cpu sum {r['case_cpu_sum_s']:.1f} s, cpu/wall {r['cpu_over_wall']:.2f}, cores obtained "
-              f"{r['cores_obtained']:.2f}, overhead {100 * r['overhead_share']:.1f} %, driver "
-              f"{100 * (r['driver_cpu_share_of_a_core'] or 0):.1f} % of a core, {r['cluster_config']}, reused "
-              f"{r['controllers_reused']}, load {r['load_average_before']:.1f} -> {r['load_average_after']:.1f}",
-              flush=True)
+    def show(rep, variant, r):
+        print(f"repeat {rep}: {variant}, {r['workers']} worker(s): {r['cases_wall_s']:.2f} s for {r['cases']} cases "
+              f"in {r['tasks']} tasks {r['chunk_sizes'] or ''} (start-up {r['startup_s']:.1f} s), case median "
+              f"{r['case_wall_median_s']:.3f} s, case cpu sum {r['case_cpu_sum_s']:.2f} s, cpu/wall "
+              f"{r['cpu_over_wall']:.2f}, cores obtained {r['cores_obtained']:.2f}, overhead "
+              f"{100 * r['overhead_share']:.1f} %, driver {100 * (r['driver_cpu_share_of_a_core'] or 0):.1f} % of a "
+              f"core = {r['driver_cpu_ms_per_case'] or 0:.2f} ms/case, workers outside cases "
+              f"{r['workers_cpu_outside_cases_ms_per_case'] or 0:.2f} ms/case, load {r['load_average_before']:.1f} "
+              f"-> {r['load_average_after']:.1f}", flush=True)
 
-    defaults = {1: [], 2: []}  # dask's own cluster settings (profiler at 10 ms, ...): the previous engine
     # Every repeat runs each variant once, in an order shuffled by --seed: a variant that always ran
     # first (or right after another) would carry the machine's drift and warm-up as its own effect.
-    variants = [("old", 1), ("lean", 1), ("lean", 2)] + ([("defaults", 1), ("defaults", 2)] if args.dask_defaults else [])
+    variants = [("old", 1), ("lean", 1), ("lean", 2)]
+    variants += [("unchunked", 1), ("unchunked", 2)] if args.unchunked else []
+    variants += [("defaults", 1), ("defaults", 2)] if args.dask_defaults else []
     rng = random.Random(args.seed)
     orders = []
     for rep in range(args.repeats):
         order = rng.sample(variants, len(variants))
         orders.append([f"{v}-{w}" for v, w in order])
         for variant, w in order:
-            if variant == "old":
-                r = _run(closed_loop_case, cases, 1, preload=pre, cache=False)
-                old.append(r)
-            else:
-                r = _run(closed_loop_case, cases, w, preload=pre, cache=True,
-                         cluster_config={} if variant == "defaults" else None)
-                (runs if variant == "lean" else defaults)[w].append(r)
-            show(rep, r)
-    reuse = [a["cases_wall_s"] / b["cases_wall_s"] for a, b in zip(old, runs[1])]
-    reuse_cpu = [a["case_cpu_sum_s"] / b["case_cpu_sum_s"] for a, b in zip(old, runs[1])]
-    speedups = [a["cases_wall_s"] / b["cases_wall_s"] for a, b in zip(runs[1], runs[2])]
+            r = _run(closed_loop_case, cases, w, preload=pre, cache=variant != "old",
+                     cluster_config={} if variant == "defaults" else None,
+                     chunking=variant not in ("old", "unchunked"))
+            runs[variant][w].append(r)
+            show(rep, variant, r)
+    lean, unch, defaults = runs["lean"], runs["unchunked"], runs["defaults"]
+    reuse = [a["cases_wall_s"] / b["cases_wall_s"] for a, b in zip(runs["old"][1], unch[1] or lean[1])]
+    reuse_cpu = [a["case_cpu_sum_s"] / b["case_cpu_sum_s"] for a, b in zip(runs["old"][1], unch[1] or lean[1])]
+
+    def speedups(v):
+        return [a["cases_wall_s"] / b["cases_wall_s"] for a, b in zip(v[1], v[2])]
+
+    def pooled(v):
+        return _med(v[1]) / _med(v[2]) if v[1] and v[2] else None
+
+    def per_case(v, key):
+        return {w: [r[key] for r in v[w]] for w in (1, 2)}
+
     probe = [Case(f"p{i}", {"x": float(i)}, i) for i in range(args.probe_cases)]
-    pr = {w: _run(probe_case, probe, w) for w in (1, 2)}
-    for w, r in pr.items():
-        print(f"probe, {w} worker(s): {r['cases']} trivial cases in {r['cases_wall_s']:.2f} s: "
-              f"{r['engine_ms_per_case']:.1f} ms of worker time per case outside the case", flush=True)
-    median_case = statistics.median(r["case_wall_median_s"] for r in runs[1] + runs[2])
+    pr = {"chunked": {w: _run(probe_case, probe, w) for w in (1, 2)}}
+    if args.unchunked:
+        pr["unchunked"] = {w: _run(probe_case, probe, w, chunking=False) for w in (1, 2)}
+    for mode, by_w in pr.items():
+        for w, r in by_w.items():
+            print(f"probe, {mode}, {w} worker(s): {r['cases']} trivial cases in {r['cases_wall_s']:.2f} s "
+                  f"({r['tasks']} tasks): {r['engine_ms_per_case']:.2f} ms of worker time per case outside the case, "
+                  f"driver {r['driver_cpu_ms_per_case'] or 0:.2f} ms CPU per case", flush=True)
+    median_case = statistics.median(r["case_wall_median_s"] for r in lean[1] + lean[2])
     out = {
         "machine": f"{os.cpu_count()} cores, shared with other jobs (load average at the end: "
                    f"{os.getloadavg()[0]:.1f})",
         "command": " ".join([sys.executable, *sys.argv]),
         "cases": f"{len(cases)} closed loops, {','.join(controllers)} on eight-tracking, t_final {args.t_final} s",
         "variant_orders": orders,
-        "speedup_2_over_1": speedups, "speedup_median": statistics.median(speedups),
+        # the goal: the engine (chunked) with 2 workers against 1
+        "speedup_2_over_1": speedups(lean), "speedup_median": statistics.median(speedups(lean)),
         # pooled over the repeats: the median 1-worker wall over the median 2-worker wall
-        "speedup_of_medians": statistics.median(r["cases_wall_s"] for r in runs[1])
-                              / statistics.median(r["cases_wall_s"] for r in runs[2]),
-        "speedup_of_medians_dask_defaults": (statistics.median(r["cases_wall_s"] for r in defaults[1])
-                                             / statistics.median(r["cases_wall_s"] for r in defaults[2]))
-                                            if args.dask_defaults else None,
-        # the configurations against each other at the same worker count (below 1: lean is faster)
-        "wall_lean_over_defaults": {w: statistics.median(r["cases_wall_s"] for r in runs[w])
-                                       / statistics.median(r["cases_wall_s"] for r in defaults[w])
-                                    for w in (1, 2)} if args.dask_defaults else None,
+        "speedup_of_medians": pooled(lean),
+        "speedup_2_over_1_unchunked": speedups(unch), "speedup_of_medians_unchunked": pooled(unch),
+        # chunked against unchunked at the same worker count, same process (below 1: chunks are faster)
+        "wall_chunked_over_unchunked": {w: [a["cases_wall_s"] / b["cases_wall_s"] for a, b in zip(lean[w], unch[w])]
+                                        for w in (1, 2)},
+        "wall_chunked_over_unchunked_of_medians": {w: _med(lean[w]) / _med(unch[w]) for w in (1, 2)}
+                                                  if args.unchunked else None,
+        "chunk_sizes": {w: [r["chunk_sizes"] for r in lean[w]] for w in (1, 2)},
+        "tasks": {w: [r["tasks"] for r in lean[w]] for w in (1, 2)},
+        "driver_cpu_ms_per_case": {"chunked": per_case(lean, "driver_cpu_ms_per_case"),
+                                   "unchunked": per_case(unch, "driver_cpu_ms_per_case")},
+        "driver_cpu_share_of_a_core": {"chunked": per_case(lean, "driver_cpu_share_of_a_core"),
+                                       "unchunked": per_case(unch, "driver_cpu_share_of_a_core")},
+        "workers_cpu_outside_cases_ms_per_case": {"chunked": per_case(lean, "workers_cpu_outside_cases_ms_per_case"),
+                                                  "unchunked": per_case(unch, "workers_cpu_outside_cases_ms_per_case")},
+        # the cases' CPU with 2 workers over 1 worker (the inflation from running 2 at once), per repeat
+        "case_cpu_2_over_1": {v: [b["case_cpu_sum_s"] / a["case_cpu_sum_s"] for a, b in zip(runs[v][1], runs[v][2])]
+                              for v in ("lean", "unchunked")},
         # the wall speed-up rescaled by the core share each worker obtained (cores_obtained / workers):
         # what 2 workers would give over 1 if every worker had had a core of its own
         "speedup_per_obtained_core": [(a["cases_wall_s"] / b["cases_wall_s"]) * a["cores_obtained"]
-                                      / (b["cores_obtained"] / 2) for a, b in zip(runs[1], runs[2])],
+                                      / (b["cores_obtained"] / 2) for a, b in zip(lean[1], lean[2])],
         # CPU-time speed-up: the 1-worker run's case CPU over the busiest worker's case CPU with 2 workers
         # (the critical path in CPU seconds; what the wall speed-up would be with a free core per worker)
-        "speedup_cpu_time": [a["case_cpu_sum_s"] / b["case_cpu_max_per_worker_s"] for a, b in zip(runs[1], runs[2])],
+        "speedup_cpu_time": [a["case_cpu_sum_s"] / b["case_cpu_max_per_worker_s"] for a, b in zip(lean[1], lean[2])],
         "solver_reuse_wall_ratio": reuse, "solver_reuse_cpu_ratio": reuse_cpu,
-        # the same with dask's default cluster settings, and the 2-worker case CPU of defaults over lean
-        "speedup_2_over_1_dask_defaults": [a["cases_wall_s"] / b["cases_wall_s"]
-                                           for a, b in zip(defaults[1], defaults[2])],
-        "case_cpu_defaults_over_lean": {w: [a["case_cpu_sum_s"] / b["case_cpu_sum_s"]
-                                            for a, b in zip(defaults[w], runs[w])] for w in (1, 2)},
-        "runs_dask_defaults": defaults,
+        "speedup_2_over_1_dask_defaults": speedups(defaults), "speedup_of_medians_dask_defaults": pooled(defaults),
         "goal_speedup": 1.8,
-        "overhead_share_1_worker": [r["overhead_share"] for r in runs[1]],
-        "overhead_share_2_workers": [r["overhead_share"] for r in runs[2]],
+        "overhead_share_1_worker": [r["overhead_share"] for r in lean[1]],
+        "overhead_share_2_workers": [r["overhead_share"] for r in lean[2]],
         "goal_overhead_share": 0.05,
-        "probe_engine_ms_per_case": {w: r["engine_ms_per_case"] for w, r in pr.items()},
-        "probe_ms_over_median_case": {w: 1e-3 * r["engine_ms_per_case"] / median_case for w, r in pr.items()},
-        "runs": runs, "runs_without_cache": old, "probe_runs": pr,
+        "probe_engine_ms_per_case": {m: {w: r["engine_ms_per_case"] for w, r in by_w.items()} for m, by_w in pr.items()},
+        "probe_driver_cpu_ms_per_case": {m: {w: r["driver_cpu_ms_per_case"] for w, r in by_w.items()}
+                                         for m, by_w in pr.items()},
+        "probe_ms_over_median_case": {m: {w: 1e-3 * r["engine_ms_per_case"] / median_case for w, r in by_w.items()}
+                                      for m, by_w in pr.items()},
+        "runs": lean, "runs_unchunked": unch, "runs_dask_defaults": defaults, "runs_without_cache": runs["old"],
+        "probe_runs": pr,
     }
     RESULTS.mkdir(exist_ok=True)
     save_json(out, RESULTS / "campaign.json")
-    def pct(rs):
-        return ", ".join(f"{100 * r['overhead_share']:.1f}" for r in rs)
 
-    print(f"solver reuse (1 worker, no cache / cache): wall {', '.join(f'{x:.2f}' for x in reuse)}, case CPU "
-          f"{', '.join(f'{x:.2f}' for x in reuse_cpu)}")
-    cpu_speedups = out["speedup_cpu_time"]
-    print(f"CPU-time speed-up (1-worker case CPU / busiest of 2 workers' case CPU): "
-          f"{', '.join(f'{x:.2f}' for x in cpu_speedups)}; per obtained core: "
-          f"{', '.join(f'{x:.2f}' for x in out['speedup_per_obtained_core'])}")
+    def pct(rs):
+        return _fmt([100 * r["overhead_share"] for r in rs], 1)
+
+    print(f"solver reuse (1 worker, no cache / cache): wall {_fmt(reuse)}, case CPU {_fmt(reuse_cpu)}")
+    print(f"CPU-time speed-up (1-worker case CPU / busiest of 2 workers' case CPU): {_fmt(out['speedup_cpu_time'])}; "
+          f"per obtained core: {_fmt(out['speedup_per_obtained_core'])}")
+    print(f"case CPU 2 workers / 1 worker: chunked {_fmt(out['case_cpu_2_over_1']['lean'], 3)}, unchunked "
+          f"{_fmt(out['case_cpu_2_over_1']['unchunked'], 3)}")
+    if args.unchunked:
+        wc = out["wall_chunked_over_unchunked"]
+        print(f"unchunked: speed-up {_fmt(out['speedup_2_over_1_unchunked'])} (pooled "
+              f"{out['speedup_of_medians_unchunked']:.2f}); wall chunked / unchunked: 1 worker {_fmt(wc[1], 3)}, "
+              f"2 workers {_fmt(wc[2], 3)}")
     if args.dask_defaults:
-        print(f"dask defaults: speed-up {', '.join(f'{x:.2f}' for x in out['speedup_2_over_1_dask_defaults'])}; "
-              f"case CPU defaults / lean: 1 worker "
-              f"{', '.join(f'{x:.3f}' for x in out['case_cpu_defaults_over_lean'][1])}, 2 workers "
-              f"{', '.join(f'{x:.3f}' for x in out['case_cpu_defaults_over_lean'][2])}")
-    if args.dask_defaults:
-        print(f"medians over the repeats: speed-up lean {out['speedup_of_medians']:.2f}, dask defaults "
-              f"{out['speedup_of_medians_dask_defaults']:.2f}; wall lean / defaults: 1 worker "
-              f"{out['wall_lean_over_defaults'][1]:.3f}, 2 workers {out['wall_lean_over_defaults'][2]:.3f}")
-    print(f"speed-up 2 over 1 worker: {', '.join(f'{s:.2f}' for s in speedups)} (goal >= 1.8); overhead "
-          f"1 worker {pct(runs[1])} %, 2 workers {pct(runs[2])} % (goal <= 5 %); wrote {RESULTS / 'campaign.json'}")
+        print(f"dask defaults: speed-up {_fmt(out['speedup_2_over_1_dask_defaults'])}")
+    print(f"speed-up 2 over 1 worker (chunked): {_fmt(speedups(lean))}, pooled {out['speedup_of_medians']:.2f} "
+          f"(goal >= 1.8); overhead 1 worker {pct(lean[1])} %, 2 workers {pct(lean[2])} % (goal <= 5 %); "
+          f"wrote {RESULTS / 'campaign.json'}")
     return 0
 
 
