@@ -1,7 +1,7 @@
 """Campaign engine: speed-up of 2 workers over 1 on 40 short closed loops, solver reuse, and the engine's overhead (issue 17).
 
-Run: ``.venv/bin/python bench/campaign.py [--cases 40] [--t-final 0.5] [--controllers nmpc,eic] [--repeats 1]
-[--no-dask-defaults]``;
+Run: ``OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/campaign.py [--cases 40] [--t-final 0.5]
+[--controllers nmpc,eic] [--repeats 1] [--seed 0] [--no-unchunked] [--dask-defaults]``;
 writes ``bench/results/campaign.json``.
 
 What is measured (all in this process; the runs alternated ``--repeats`` times):
@@ -12,6 +12,18 @@ What is measured (all in this process; the runs alternated ``--repeats`` times):
   `robustness_cases`), both with the per-worker solver cache (`SolverCachePlugin`).  Cluster
   start-up (spawning workers, importing the numerics through the preload plugin) is excluded and
   reported apart (``startup_s``); the baseline is the same engine with one worker.
+* **Chunks** (the engine's default: several short cases per dask task, `singletrack.analysis.campaign.chunks`)
+  against the previous engine (``chunking=False``: one task per case), both kept callable here and run in
+  the same process (``--unchunked``, default on): ``wall_chunked_over_unchunked`` per worker count, the
+  2-over-1 speed-up of each (``speedup_2_over_1``: chunked, the goal; ``speedup_2_over_1_unchunked``),
+  the chunk sizes used (``chunk_sizes``: ``{size: tasks}`` per run, ``tasks``), and CPU time per case,
+  which a loaded machine does not distort as much as wall time: ``driver_cpu_ms_per_case`` (the driver
+  process: client, scheduler, store) and ``workers_cpu_outside_cases_ms_per_case`` (the nannies' and
+  workers' CPU between the first and last record minus the cases' own; psutil).
+* **Controller builds**: each worker builds each controller once (its first case of it), so 2 workers
+  build twice what 1 worker builds.  ``build_cpu_s`` (a first case's CPU over the median of the same
+  controller's reused cases) and ``case_cpu_2_over_1_without_builds`` separate that from the cases' CPU
+  inflation when 2 run at once (``case_cpu_2_over_1``).
 * **Solver reuse** = ``cases_wall_s(1 worker, no cache) / cases_wall_s(1 worker, cache)``: the old
   behaviour (every case builds its plant, reference and controller; no plugin) kept callable
   beside the new one, same cases, same worker count.
@@ -27,10 +39,10 @@ What is measured (all in this process; the runs alternated ``--repeats`` times):
   cost per case in ms, the floor of that share.
 * **Order**: each repeat runs every variant once in an order shuffled by ``--seed`` (``variant_orders``
   in the JSON); ``speedup_of_medians`` pools the repeats (median 1-worker wall / median 2-worker wall).
-* **Cluster settings**: with ``--dask-defaults`` (default on) every repeat also runs 1 and 2 workers
-  with dask's default cluster settings (``cluster_config={}``: the worker profiler sampling stacks
-  every 10 ms, the nannies' 100 ms memory polls; the previous engine) beside the engine's
-  `LOCAL_CLUSTER_CONFIG`: ``speedup_2_over_1_dask_defaults`` and ``case_cpu_defaults_over_lean``.
+* **Cluster settings**: with ``--dask-defaults`` (default off since the lean settings were measured no
+  slower, docs/design-notes.md) every repeat also runs the chunked engine on 1 and 2 workers with dask's
+  default cluster settings (``cluster_config={}``: the worker profiler sampling stacks every 10 ms, the
+  nannies' 100 ms memory polls): ``speedup_2_over_1_dask_defaults``.
   ``driver_cpu_share_of_a_core``: the driver process's CPU (client, scheduler, nannies, store)
   between the first and the last record, per wall second: CPU the workers cannot have.
 * ``cpu_over_wall``: the cases' CPU time over their wall time, and ``cores_obtained``: the cases'
@@ -106,6 +118,16 @@ def _run(fn, cases, workers: int, preload=(), cache: bool = False, cluster_confi
     share = ((ends - (ends - walls).clip(lower=t_mark)).clip(lower=0.0) / walls.where(walls > 0, 1.0)).clip(upper=1.0)
     cpu_in_window = float((cpus * share).sum())
     tasks = r.summary.get("tasks", {})
+    # the CPU of building controllers: each worker builds each controller once (its first case of it);
+    # a first case's CPU over the median of the same controller's reused cases
+    build_cpu = None
+    if "metrics.controller_reused" in df and "params.controller" in df:
+        build_cpu = 0.0
+        for _, g in df.groupby("params.controller"):
+            reused_cpu = g.loc[g["metrics.controller_reused"].fillna(False).astype(bool), "cpu_time_s"]
+            fresh = g.loc[~g["metrics.controller_reused"].fillna(False).astype(bool), "cpu_time_s"]
+            base = float(reused_cpu.median()) if len(reused_cpu) else 0.0
+            build_cpu += float((fresh - base).clip(lower=0.0).sum())
     return {"workers": workers, "solver_cache": cache, "cases": len(cases), "cases_wall_s": cw, "total_s": total,
             "chunking": chunking, "tasks": tasks.get("tasks"), "chunk_sizes": tasks.get("chunk_sizes"),
             # the driver's CPU per committed record (client, scheduler, store), ms
@@ -121,6 +143,9 @@ def _run(fn, cases, workers: int, preload=(), cache: bool = False, cluster_confi
             "controllers_reused": int(reused.fillna(False).astype(bool).sum()) if reused is not None else None,
             "build_time_sum_s": float(df["metrics.build_time_s"].sum()) if "metrics.build_time_s" in df else None,
             "startup_s": total - cw, "case_wall_sum_s": wall, "case_cpu_sum_s": cpu,
+            "controllers_built": int((~reused.fillna(False).astype(bool)).sum()) if reused is not None else None,
+            "build_cpu_s": build_cpu,
+            "case_cpu_sum_without_builds_s": cpu - build_cpu if build_cpu is not None else None,
             "case_wall_median_s": float(df["wall_time_s"].median()),
             "case_cpu_max_per_worker_s": float(df.groupby("worker")["cpu_time_s"].sum().max()),
             "cpu_over_wall": cpu / wall if wall else None,
@@ -244,6 +269,12 @@ def main(argv=None) -> int:
         # the cases' CPU with 2 workers over 1 worker (the inflation from running 2 at once), per repeat
         "case_cpu_2_over_1": {v: [b["case_cpu_sum_s"] / a["case_cpu_sum_s"] for a, b in zip(runs[v][1], runs[v][2])]
                               for v in ("lean", "unchunked")},
+        # the same without the controllers' builds (each worker builds each controller once: 2 workers build twice)
+        "case_cpu_2_over_1_without_builds": {
+            v: [b["case_cpu_sum_without_builds_s"] / a["case_cpu_sum_without_builds_s"]
+                for a, b in zip(runs[v][1], runs[v][2]) if a["case_cpu_sum_without_builds_s"]]
+            for v in ("lean", "unchunked")},
+        "build_cpu_s": {v: {w: [r["build_cpu_s"] for r in runs[v][w]] for w in (1, 2)} for v in ("lean", "unchunked")},
         # the wall speed-up rescaled by the core share each worker obtained (cores_obtained / workers):
         # what 2 workers would give over 1 if every worker had had a core of its own
         "speedup_per_obtained_core": [(a["cases_wall_s"] / b["cases_wall_s"]) * a["cores_obtained"]
@@ -275,7 +306,10 @@ def main(argv=None) -> int:
     print(f"CPU-time speed-up (1-worker case CPU / busiest of 2 workers' case CPU): {_fmt(out['speedup_cpu_time'])}; "
           f"per obtained core: {_fmt(out['speedup_per_obtained_core'])}")
     print(f"case CPU 2 workers / 1 worker: chunked {_fmt(out['case_cpu_2_over_1']['lean'], 3)}, unchunked "
-          f"{_fmt(out['case_cpu_2_over_1']['unchunked'], 3)}")
+          f"{_fmt(out['case_cpu_2_over_1']['unchunked'], 3)}; without the controllers' builds: chunked "
+          f"{_fmt(out['case_cpu_2_over_1_without_builds']['lean'], 3)}, unchunked "
+          f"{_fmt(out['case_cpu_2_over_1_without_builds']['unchunked'], 3)}; build CPU (s) "
+          f"{out['build_cpu_s']}")
     if args.unchunked:
         wc = out["wall_chunked_over_unchunked"]
         print(f"unchunked: speed-up {_fmt(out['speedup_2_over_1_unchunked'])} (pooled "
