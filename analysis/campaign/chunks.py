@@ -28,9 +28,11 @@ What a chunk keeps
   alone (a chunk of one, so a second death takes nobody with it); the chunk's later cases go back
   to the queue, uncharged.  A case charged twice is recorded failed with the ``KilledWorker``
   traceback.  dask fails every task it had sent to the dead worker, the ones still queued there
-  too: a chunk whose start event never arrived goes back to the queue uncharged (after
-  `MAX_UNEXPLAINED` such losses its first case is charged, so a case that kills its worker within
-  milliseconds of starting, before the event leaves, cannot loop forever).  ``Record.attempts``
+  too: a chunk whose start event never arrived goes back to the queue uncharged.  The start
+  event is written to the scheduler's socket before the chunk's first case runs
+  (`_send_and_flush`, ~2 ms per chunk), so a case that kills its worker at once is still charged;
+  should the event be lost anyway, `MAX_UNEXPLAINED` such losses charge the chunk's first case, so
+  nothing loops forever.  ``Record.attempts``
   counts the runs (2 after one death).  On a local cluster the engine sets ``allowed-failures``
   to 0, so dask does not re-run the chunk itself and the engine's count is exact (but for a death
   within the ~2 ms a worker takes to send a record: the case before is then charged, and run
@@ -49,6 +51,7 @@ import dataclasses
 import math
 import queue
 import statistics
+import time
 import traceback
 from collections import Counter, deque
 from collections.abc import Callable, Sequence
@@ -99,7 +102,7 @@ def run_chunk(fn: Callable, cases: Sequence[Case], topic: str, tag: str = "") ->
     except (ImportError, ValueError):  # not inside a worker
         worker = None
     if worker is not None:
-        worker.log_event(topic, {"chunk": tag, "start": True})
+        _send_and_flush(worker, topic, {"chunk": tag, "start": True})
     ran = []
     for case in cases:
         record = execute(fn, case)
@@ -113,6 +116,40 @@ def run_chunk(fn: Callable, cases: Sequence[Case], topic: str, tag: str = "") ->
                 worker.log_event(topic, {"chunk": tag, "record": record_message(bad)})
         ran.append(case.case_id)
     return ran
+
+
+def _send_and_flush(worker, topic: str, msg: dict, timeout_s: float = 1.0) -> None:
+    """``worker.log_event(topic, msg)`` and wait (at most ``timeout_s``) until it is written to the scheduler's socket.
+
+    Once in the kernel's socket buffer the event reaches the scheduler even if the process dies
+    the next instant, so a chunk whose first case kills its worker at once is still known to have
+    started.  Costs one batched-send interval (2 ms), once per chunk.  Without the (internal)
+    ``batched_stream`` counters, it only sends.
+    """
+    import threading
+
+    stream = getattr(worker, "batched_stream", None)
+    if stream is None or not hasattr(stream, "batch_count"):
+        worker.log_event(topic, msg)
+        return
+    queued = threading.Event()
+    batch = []
+
+    def send() -> None:  # on the worker's event loop: the message joins the batch after the current one
+        n = stream.message_count
+        worker.batched_send({"op": "log-event", "topic": topic, "msg": msg})  # as Worker.log_event sends it
+        batch.append(stream.batch_count + 1 if stream.message_count > n else -1)  # -1: not connected, dropped
+        queued.set()
+
+    worker.loop.add_callback(send)
+    t_end = time.monotonic() + timeout_s
+    if not queued.wait(timeout_s):
+        return
+    while stream.batch_count < batch[0] and time.monotonic() < t_end:
+        time.sleep(0.0005)
+    written = threading.Event()  # the loop runs this after the batch's write has handed its bytes to the socket
+    worker.loop.add_callback(written.set)
+    written.wait(max(0.0, t_end - time.monotonic()))
 
 
 class ChunkSizer:
