@@ -365,7 +365,9 @@ class ChunkDriver:
         if not started:  # dask fails every task sent to the dead worker, queued ones too: not charged
             self._unexplained[suspect.case_id] += 1
             if self._unexplained[suspect.case_id] < MAX_UNEXPLAINED:
-                self._pending.extendleft(reversed(unfinished))
+                again = [c for c in unfinished if not self._deaths[c.case_id]]
+                self._alone.extend(c for c in unfinished if self._deaths[c.case_id])  # a charged case stays alone
+                self._pending.extendleft(reversed(again))
                 return
             self._unexplained[suspect.case_id] = 0
         self._deaths[suspect.case_id] += (1 + self._allowed_failures) if len(chunk) == 1 else 1
