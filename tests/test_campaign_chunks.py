@@ -138,6 +138,7 @@ def test_chunks_commit_each_case_once_through_raises_and_worker_deaths(cluster, 
     cases = [case(i, **special.get(i, {})) for i in range(25)]
     committed = []
     with Client(cluster) as client:
+        client.wait_for_workers(2, timeout=120)  # a worker killed by an earlier test is back (else fail, not hang)
         driver = ChunkDriver(client, logging_case, cases, committed.append, FixedSizer(5), window=4, token="t1")
         driver.run()
     by_id = {r.case_id: r for r in committed}
@@ -172,6 +173,7 @@ def test_a_case_that_kills_its_worker_at_once_runs_twice(cluster, tmp_path):
     cases = [Case(f"d{i}", {"id": f"d{i}", "log": str(log), "die": i == 1}, i) for i in range(3)]
     committed = []
     with Client(cluster) as client:
+        client.wait_for_workers(2, timeout=120)  # the workers killed by the test before are back (else fail, not hang)
         ChunkDriver(client, logging_case, cases, committed.append, FixedSizer(1), window=2, token="t2").run()
     by_id = {r.case_id: r for r in committed}
     runs = log.read_text().split()
