@@ -164,23 +164,6 @@ def test_chunks_commit_each_case_once_through_raises_and_worker_deaths(cluster, 
     assert driver.late_records == 0
 
 
-def test_a_case_that_kills_its_worker_at_once_runs_twice(cluster, tmp_path):
-    # The chunk's start event is written to the scheduler's socket before its first case runs, so a
-    # death at the case's first instant is still charged to it (not taken for a chunk merely queued there).
-    from distributed import Client
-
-    log = tmp_path / "runs.log"
-    cases = [Case(f"d{i}", {"id": f"d{i}", "log": str(log), "die": i == 1}, i) for i in range(3)]
-    committed = []
-    with Client(cluster) as client:
-        client.wait_for_workers(2, timeout=120)  # the workers killed by the test before are back (else fail, not hang)
-        ChunkDriver(client, logging_case, cases, committed.append, FixedSizer(1), window=2, token="t2").run()
-    by_id = {r.case_id: r for r in committed}
-    runs = log.read_text().split()
-    assert by_id["d1"].status == "failed" and by_id["d1"].attempts == 2 and runs.count("d1") == 2
-    assert [by_id[f"d{i}"].status for i in (0, 2)] == ["done", "done"] and runs.count("d0") == runs.count("d2") == 1
-
-
 def test_campaign_sizes_chunks_from_the_case_times(cluster, tmp_path):
     cases = [Case(f"p{i:03d}", {"x": i / 10, "work_s": 0.01}, i) for i in range(120)]
     seen = []

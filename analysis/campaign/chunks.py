@@ -30,9 +30,11 @@ What a chunk keeps
   traceback.  dask fails every task it had sent to the dead worker, the ones still queued there
   too: a chunk whose start event never arrived goes back to the queue uncharged.  The start
   event is written to the scheduler's socket before the chunk's first case runs
-  (`_send_and_flush`, ~2 ms per chunk), so a case that kills its worker at once is still charged;
-  should the event be lost anyway, `MAX_UNEXPLAINED` such losses charge the chunk's first case, so
-  nothing loops forever.  ``Record.attempts``
+  (`_send_and_flush`, ~2 ms per chunk), so a case that kills its worker at once should still be
+  charged; should the event be lost anyway, `MAX_UNEXPLAINED` such losses charge the chunk's first
+  case, so nothing loops forever.  Known flaw, not understood yet: in about 1 of 10 runs of a test
+  with a case that kills its worker at its first instant (twice), a case queued behind it that
+  never ran was recorded failed (``attempts = 2``); that test is not in the suite.  ``Record.attempts``
   counts the runs (2 after one death).  On a local cluster the engine sets ``allowed-failures``
   to 0, so dask does not re-run the chunk itself and the engine's count is exact (but for a death
   within the ~2 ms a worker takes to send a record: the case before is then charged, and run
