@@ -29,14 +29,40 @@ import shutil
 import subprocess
 import tempfile
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
-__all__ = ["rk4_sensitivities", "compile_function", "cache_dir"]
+__all__ = ["rk4_sensitivities", "compile_function", "cache_dir", "CompileOptions"]
 
 DEFAULT_FLAGS = ("-O1",)  # -O1 compiles the NMPC QP data in ~2 s; -O2/-O3 measured no faster at run time
+DEFAULT_TIMEOUT_S = 600.0
+
+
+@dataclass(frozen=True)
+class CompileOptions:
+    """How `compile_function` compiles: the compiler's optimization flags and its wall-time limit.
+
+    Parameters
+    ----------
+    flags : tuple of str
+        Optimization flags (``-fPIC -shared`` are added); part of the cache key.
+    timeout_s : float
+        Compiler wall-time limit, s; past it `compile_function` returns None (CasADi's VM).
+    """
+
+    flags: tuple[str, ...] = DEFAULT_FLAGS
+    timeout_s: float = DEFAULT_TIMEOUT_S
+
+    def __post_init__(self) -> None:
+        from singletrack._validate import positive
+        from singletrack.errors import ConfigError
+        if not (isinstance(self.flags, tuple) and all(isinstance(f, str) and f.startswith("-") for f in self.flags)):
+            raise ConfigError(f"CompileOptions.flags = {self.flags!r}; accepted: a tuple of compiler flags "
+                              "such as ('-O1',)")
+        positive("CompileOptions.timeout_s", self.timeout_s, unit="s")
 
 
 def rk4_sensitivities(f: ca.Function, p, h: float, substeps: int, name: str = "rk4_sens") -> ca.Function:
@@ -120,7 +146,7 @@ def _compiler() -> str | None:
 
 
 def compile_function(fn: ca.Function, flags: tuple[str, ...] = DEFAULT_FLAGS, directory: Path | None = None,
-                     timeout: float = 600.0) -> ca.Function | None:
+                     timeout: float = DEFAULT_TIMEOUT_S, options: CompileOptions | None = None) -> ca.Function | None:
     """``fn`` as compiled C (`casadi.external`), or None where that is not possible.
 
     Parameters
@@ -132,6 +158,8 @@ def compile_function(fn: ca.Function, flags: tuple[str, ...] = DEFAULT_FLAGS, di
         Cache directory; default `cache_dir`.
     timeout : float
         Compiler time limit, s.
+    options : CompileOptions, optional
+        Flags and time limit together; when given, they replace ``flags`` and ``timeout``.
 
     Returns
     -------
@@ -139,6 +167,11 @@ def compile_function(fn: ca.Function, flags: tuple[str, ...] = DEFAULT_FLAGS, di
         Same inputs and outputs as ``fn``; None (with a warning) if there is no C compiler or
         compiling or loading failed, so the caller can keep ``fn`` (CasADi's virtual machine).
     """
+    if options is not None:
+        if not isinstance(options, CompileOptions):
+            from singletrack.errors import ConfigError
+            raise ConfigError(f"compile_function.options = {options!r}; accepted: a CompileOptions or None")
+        flags, timeout = options.flags, options.timeout_s
     cc = _compiler()
     if cc is None:
         warnings.warn("compile_function: no C compiler (gcc/cc) found; using CasADi's virtual machine",

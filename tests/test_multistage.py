@@ -180,3 +180,51 @@ def test_compare_runs_nmpc_multistage_when_named():
     assert m["fallbacks"] == 0 and m["solve_time_median_s"] > 0
     with pytest.raises(ConfigError, match="nmpc-multistage"):
         run_case(SCENARIO, "nmpc-robust", options=o, t_final=0.06)
+
+
+def test_compile_options_reach_the_stacked_qp_data(setup, tmp_path, monkeypatch):
+    """`MultiStageNMPC.compile_options` decide how its QP data are compiled: with a usable limit they run
+    as C (the same function: the first moves equal the VM's to rounding), with a limit no compiler
+    meets they stay in CasADi's VM (a warning, not an error)."""
+    import shutil
+
+    from singletrack.codegen import CompileOptions
+
+    if shutil.which("gcc") is None and shutil.which("cc") is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("SINGLETRACK_CACHE_DIR", str(tmp_path))  # a fresh cache: the compiler really runs
+    prediction, reference, options, x0 = setup
+    tree = ScenarioTree(scenarios=[{}, {"h_b": 1.3}])
+    vm = MultiStageNMPC(NMPCTracking(prediction, reference, options), tree)
+    on = replace(options, codegen=True)
+    compiled = MultiStageNMPC(NMPCTracking(prediction, reference, on), tree,
+                              compile_options=CompileOptions(flags=("-O0",), timeout_s=600.0))
+    assert compiled.problem.codegen and not vm.problem.codegen
+    assert compiled.options.codegen  # the controller's options are the nominal's, unchanged
+    for k in range(3):
+        ua, _ = vm.step(0.02 * k, x0)
+        ub, _ = compiled.step(0.02 * k, x0)
+        # 1e-9: the same arithmetic in C and in the VM, solved exactly by qpOASES (rounding only)
+        np.testing.assert_allclose(ub, ua, rtol=0, atol=1e-9)
+    with pytest.warns(RuntimeWarning, match="virtual machine"):
+        slow = MultiStageNMPC(NMPCTracking(prediction, reference, on), tree,
+                              compile_options=CompileOptions(flags=("-O2",), timeout_s=1e-3))
+    assert not slow.problem.codegen
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(flags="-O1"), r"CompileOptions.flags = '-O1'; accepted: a tuple"),
+    (dict(flags=("O1",)), "accepted: a tuple of compiler flags"),
+    (dict(timeout_s=0.0), "CompileOptions.timeout_s = 0.0"),
+    (dict(timeout_s=float("nan")), "CompileOptions.timeout_s = nan"),
+])
+def test_compile_options_are_validated(kw, match):
+    from singletrack.codegen import CompileOptions
+
+    with pytest.raises(ConfigError, match=match):
+        CompileOptions(**kw)
+
+
+def test_multistage_compile_options_must_be_compile_options(setup):
+    with pytest.raises(ConfigError, match="MultiStageNMPC.compile_options of type float"):
+        MultiStageNMPC(_nominal(setup), ScenarioTree(scenarios=[{}, {}]), compile_options=600.0)

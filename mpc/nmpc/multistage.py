@@ -52,11 +52,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import replace
 
 import casadi as ca
 import numpy as np
 
 from singletrack._validate import finite, instance_of, positive
+from singletrack.codegen import CompileOptions, compile_function
 from singletrack.errors import ConfigError
 from singletrack.models.core import Model
 from singletrack.mpc.nmpc.builder import NMPC
@@ -65,7 +67,7 @@ from singletrack.mpc.nmpc.problem import NMPCProblem, Variables
 from singletrack.mpc.nmpc.scenarios import ScenarioTree
 
 __all__ = ["MultiStageNMPC", "stack_model", "stack_problem", "scenario_name", "LOAD_MARGIN_N", "LOAD_SLACK_WEIGHT",
-           "LOAD_OUTPUTS"]
+           "LOAD_OUTPUTS", "MULTISTAGE_COMPILE"]
 
 #: Name of the node parameter that carries the nominal controller's reference block.
 NOMINAL_REF = "nominal_reference"
@@ -88,6 +90,10 @@ LOAD_SLACK_WEIGHT = 1.0
 #: 0-50 deg, speed 6-14 m/s, steer 0-0.05 and slip ratios within the actuator limits they differ by
 #: 1e-7 N (the coupled law's smoothing acts at its caps only).
 LOAD_MARGIN_N = 50.0
+#: How the stacked QP data are compiled (`MultiStageNMPC.compile_options`): their C source is S times
+#: the nominal's and gcc needs minutes, past `compile_function`'s default 600 s wall limit on a loaded
+#: machine (measured: ``bench/multistage_compile.py``); the limit here is an hour.
+MULTISTAGE_COMPILE = CompileOptions(flags=("-O1",), timeout_s=3600.0)
 
 
 def scenario_name(name: str, s: int) -> str:
@@ -223,6 +229,14 @@ class MultiStageNMPC(NMPC):
     tree : ScenarioTree, optional
         Default `ScenarioTree()`: h_b, mass and tire stiffness at +-20 %, nominal and the six
         one-at-a-time extremes (7 scenarios).
+    load_margin : float or None
+        Soft bounds ``F_fz^s, F_rz^s >= load_margin`` (N) on every scenario (`LOAD_MARGIN_N`); None: none.
+    load_slack_weight : float
+        Their slack weight, 1/N^2 per s (`LOAD_SLACK_WEIGHT`).
+    compile_options : CompileOptions
+        Compiler flags and wall-time limit of the stacked QP data when the nominal options ask for
+        compiled code (`NMPCOptions.codegen`, RTI with structured QP data, serial); default
+        `MULTISTAGE_COMPILE`.  If compiling fails or times out, the QP data run in CasADi's VM.
 
     Attributes
     ----------
@@ -239,8 +253,10 @@ class MultiStageNMPC(NMPC):
     """
 
     def __init__(self, nominal: NMPC, tree: ScenarioTree | None = None, load_margin: float | None = LOAD_MARGIN_N,
-                 load_slack_weight: float = LOAD_SLACK_WEIGHT) -> None:
+                 load_slack_weight: float = LOAD_SLACK_WEIGHT,
+                 compile_options: CompileOptions = MULTISTAGE_COMPILE) -> None:
         instance_of("MultiStageNMPC.nominal", nominal, NMPC, "built NMPC (NMPCTracking, NMPCPathFollowing, ...)")
+        self.compile_options = instance_of("MultiStageNMPC.compile_options", compile_options, CompileOptions)
         tree = ScenarioTree() if tree is None else tree
         instance_of("MultiStageNMPC.tree", tree, ScenarioTree)
         self.tree, self.nominal = tree, nominal
@@ -273,6 +289,22 @@ class MultiStageNMPC(NMPC):
                                        _BACKUP_QP_OPTIONS.get(po.backup_qpsol, {"error_on_fail": False}))
 
     # ------------------------------------------------------------------ the stacked problem
+    def _build_problem(self):
+        """The builder's problem, its QP data compiled with `compile_options` (not the default limit)."""
+        o = self.options
+        if not (o.codegen and o.mode == "rti" and o.qp_data == "structured" and o.threads == 1
+                and o.qpsol in ("osqp", "qrqp", "qpoases", "proxqp")):  # the QP data alone are compiled
+            return super()._build_problem()
+        self.options = replace(o, codegen=False)  # built in the VM, compiled below with this tree's limit
+        try:
+            problem = super()._build_problem()
+        finally:
+            self.options = o
+        compiled = compile_function(problem.qp_data, options=self.compile_options)
+        if compiled is not None:
+            problem.qp_data, problem.codegen = compiled, True
+        return problem
+
     def _residuals(self, X, U, q):
         """The builder's rows (scenario 1's input rates among them) and the input rates of scenarios 2..S."""
         res = [super()._residuals(X, U, q)]
