@@ -228,3 +228,20 @@ def test_compile_options_are_validated(kw, match):
 def test_multistage_compile_options_must_be_compile_options(setup):
     with pytest.raises(ConfigError, match="MultiStageNMPC.compile_options of type float"):
         MultiStageNMPC(_nominal(setup), ScenarioTree(scenarios=[{}, {}]), compile_options=600.0)
+
+
+def test_campaign_case_reports_a_controller_left_in_the_vm(monkeypatch, tmp_path):
+    """`closed_loop_case`'s ``codegen_fallbacks`` counts the compile warnings of the case's own build: 0
+    with a compiler, >= 1 when the compiler named by $CC does not exist (the QP data then run in the VM)."""
+    import shutil
+
+    from singletrack.analysis.campaign.cases import closed_loop_case
+
+    if shutil.which("gcc") is None and shutil.which("cc") is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("SINGLETRACK_CACHE_DIR", str(tmp_path))
+    params = {"scenario": SCENARIO, "controller": "nmpc", "t_final": 0.04, "nmpc_horizon": 4, "keep_trajectory": "none"}
+    assert closed_loop_case(params, 0).metrics["codegen_fallbacks"] == 0
+    monkeypatch.setenv("CC", "no-such-compiler-singletrack")
+    out = closed_loop_case(params, 0).metrics
+    assert out["codegen_fallbacks"] >= 1 and out["termination"] != "exception"

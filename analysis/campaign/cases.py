@@ -27,6 +27,7 @@ import math
 import os
 import tempfile
 import time
+import warnings
 from pathlib import Path
 
 from singletrack.analysis.campaign.engine import CaseOutput
@@ -133,8 +134,11 @@ def closed_loop_case(params: dict, seed: int) -> CaseOutput:
     Returns
     -------
     CaseOutput
-        The metrics of `run_case` (``success``, ``success_reason``, errors, solver statistics, ...)
-        and, for a run that did not succeed, the artifacts ``trajectory.nc`` and ``solver_output.log``.
+        The metrics of `run_case` (``success``, ``success_reason``, errors, solver statistics, ...),
+        ``codegen_fallbacks`` (warnings of
+        `singletrack.codegen.compile_function` while this case built its controller: its C code then
+        runs in CasADi's VM) and, for a run that did not succeed, the artifacts ``trajectory.nc`` and
+        ``solver_output.log``.
     """
     from singletrack.analysis.compare import TIRE_ALIAS, RobustnessCase, run_case
 
@@ -151,10 +155,14 @@ def closed_loop_case(params: dict, seed: int) -> CaseOutput:
     options = compare_options(params.get("nmpc_horizon"), params.get("max_run_wall_s"))
     with tempfile.TemporaryDirectory(prefix="singletrack-case-") as tmp:
         log = Path(tmp) / "solver_output.log"
-        result = run_case(params["scenario"], params["controller"], case, seed=seed, options=options,
-                          t_final=float(params["t_final"]), native_log=log, solvers=worker_solvers())
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", RuntimeWarning)
+            result = run_case(params["scenario"], params["controller"], case, seed=seed, options=options,
+                              t_final=float(params["t_final"]), native_log=log, solvers=worker_solvers())
         solver_log = log.read_bytes() if log.exists() else b""
     metrics = dict(result.metrics)
+    # a controller built in this case whose C code could not be compiled runs in CasADi's VM (slower steps)
+    metrics["codegen_fallbacks"] = sum("compile_function" in str(w.message) for w in caught)
     artifacts = {}
     if keep == "all" or (keep == "failures" and not metrics.get("success")):
         if result.dataset is not None:
