@@ -9,9 +9,9 @@ spreads them over processes, each process building each controller once.  Metric
 bench/results/multistage_cases_<scenario>.jsonl.  Wall times are inflated on the shared 2-core machine.
 
 ``--no-codegen``: the NMPCs' QP data in CasADi's virtual machine instead of compiled C (the same
-function, so the same closed loop to rounding; slower steps).  The multi-stage QP data take ~10 min
-of gcc CPU, more than `compile_function`'s 600 s wall limit on a loaded machine (it then falls back
-to the VM anyway, after the wait).
+function, so the same closed loop to rounding; slower steps).  With codegen (default) the multi-stage
+QP data compile under `singletrack.mpc.nmpc.multistage.MULTISTAGE_COMPILE` (an hour's limit; gcc -O1
+took 2 min of CPU, 6-8 min of wall time at load 7-9: ``bench/multistage_compile.py``), cached once.
 """
 
 from __future__ import annotations

@@ -41,11 +41,14 @@ at 0.40, 3.36, 8.60 and 13.78 s) and lifted the rear wheel at 18.98 s (-12 N;
 off), so they are the tree's own.
 
 Cost: the QP has S times the nominal variables and rows.  Measured in one process against the
-nominal NMPC (``bench/multistage.py``, agile-eight, S = 7, N = 40): 99-112 ms of process CPU per RTI
-step against 12.9-13.3 ms (7.5-8.7x); the compiled QP data take ~10 min of gcc once (cached), more
-than `compile_function`'s 600 s wall limit on a loaded machine.  In CasADi's VM (``codegen=False``)
-a 20 s agile-eight run with the load bounds took 686-704 s of process CPU (load 6-19 on 2 cores),
-against 146 s for the compiled tree without them.
+nominal NMPC (``bench/multistage.py``, agile-eight, S = 7, N = 40, without the load bounds): 99-112 ms
+of process CPU per RTI step against 12.9-13.3 ms (7.5-8.7x).  The stacked QP data with the load
+bounds are 7.5 MB of C on agile-eight (4.8 MB on eight-tracking); gcc -O1 took 118 s (71 s) of CPU
+and 382 s (471 s) of wall time at load 7-9 on 2 cores, -O0 31 s (16 s) of CPU, and one evaluation
+takes 39 ms (-O1), 51 ms (-O0) or 184 ms (CasADi's VM) of CPU on agile-eight
+(``bench/multistage_compile.py``).  Under a heavier load the wall time passes `compile_function`'s
+default 600 s limit, so the tree compiles with its own `MULTISTAGE_COMPILE` (``compile_options``;
+the shared object is cached by source hash, so only the first build pays).
 """
 
 from __future__ import annotations
@@ -92,7 +95,9 @@ LOAD_SLACK_WEIGHT = 1.0
 LOAD_MARGIN_N = 50.0
 #: How the stacked QP data are compiled (`MultiStageNMPC.compile_options`): their C source is S times
 #: the nominal's and gcc needs minutes, past `compile_function`'s default 600 s wall limit on a loaded
-#: machine (measured: ``bench/multistage_compile.py``); the limit here is an hour.
+#: machine; the limit here is an hour.  -O1, not -O0: on agile-eight it compiled in 118 s of CPU
+#: against 31 s, but one evaluation takes 39 ms against 51 ms, which a run of 400+ steps repays
+#: (module docstring, ``bench/multistage_compile.py``).
 MULTISTAGE_COMPILE = CompileOptions(flags=("-O1",), timeout_s=3600.0)
 
 
