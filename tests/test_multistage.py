@@ -245,3 +245,27 @@ def test_campaign_case_reports_a_controller_left_in_the_vm(monkeypatch, tmp_path
     monkeypatch.setenv("CC", "no-such-compiler-singletrack")
     out = closed_loop_case(params, 0).metrics
     assert out["codegen_fallbacks"] >= 1 and out["termination"] != "exception"
+
+
+def test_multistage_backup_qpsol_is_validated(setup):
+    with pytest.raises(ConfigError, match="MultiStageNMPC.backup_qpsol = 'ipopt'; accepted"):
+        MultiStageNMPC(_nominal(setup), ScenarioTree(scenarios=[{}, {}]), backup_qpsol="ipopt")
+
+
+def test_tree_of_a_path_follower_backs_up_with_osqp():
+    """The path follower's second QP solver (proxqp by default) is replaced by OSQP in its tree
+    (`MULTISTAGE_BACKUP_QPSOL`: proxqp did not return for minutes on the stacked QP); None removes it."""
+    from singletrack.mpc.nmpc import NMPCPathFollowing
+    from singletrack.mpc.nmpc.multistage import MULTISTAGE_BACKUP_QPSOL
+
+    o = CompareOptions()
+    spec = SCENARIOS["agile-eight"]
+    prediction = tire_set_motorcycle(prediction_tire(spec.tire), o)
+    options = replace(o.nmpc, horizon=4, codegen=False, init_iterations=2)
+    nominal = NMPCPathFollowing(prediction, scenario_reference("agile-eight"), options)
+    assert nominal.path_options.backup_qpsol == "proxqp" and nominal._backup_qp is not None
+    tree = MultiStageNMPC(nominal, ScenarioTree(scenarios=[{}, {"h_b": 1.2}]))
+    assert MULTISTAGE_BACKUP_QPSOL == "osqp" and tree.path_options.backup_qpsol == "osqp"
+    assert tree._backup_qp is not None and tree._backup_qp.name() == "nmpc_ms_qp_backup"
+    assert nominal.path_options.backup_qpsol == "proxqp"  # the nominal controller keeps its own
+    assert MultiStageNMPC(nominal, ScenarioTree(scenarios=[{}, {}]), backup_qpsol=None)._backup_qp is None

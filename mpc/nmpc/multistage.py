@@ -60,7 +60,7 @@ from dataclasses import replace
 import casadi as ca
 import numpy as np
 
-from singletrack._validate import finite, instance_of, positive
+from singletrack._validate import finite, instance_of, one_of, positive
 from singletrack.codegen import CompileOptions, compile_function
 from singletrack.errors import ConfigError
 from singletrack.models.core import Model
@@ -70,7 +70,7 @@ from singletrack.mpc.nmpc.problem import NMPCProblem, Variables
 from singletrack.mpc.nmpc.scenarios import ScenarioTree
 
 __all__ = ["MultiStageNMPC", "stack_model", "stack_problem", "scenario_name", "LOAD_MARGIN_N", "LOAD_SLACK_WEIGHT",
-           "LOAD_OUTPUTS", "MULTISTAGE_COMPILE"]
+           "LOAD_OUTPUTS", "MULTISTAGE_COMPILE", "MULTISTAGE_BACKUP_QPSOL"]
 
 #: Name of the node parameter that carries the nominal controller's reference block.
 NOMINAL_REF = "nominal_reference"
@@ -99,6 +99,15 @@ LOAD_MARGIN_N = 50.0
 #: against 31 s, but one evaluation takes 39 ms against 51 ms, which a run of 400+ steps repays
 #: (module docstring, ``bench/multistage_compile.py``).
 MULTISTAGE_COMPILE = CompileOptions(flags=("-O1",), timeout_s=3600.0)
+#: Second QP solver of the tree when its nominal controller has one (the path follower's
+#: `PathFollowingOptions.backup_qpsol`, proxqp by default): OSQP with 20000 iterations.  proxqp on the
+#: stacked QP (5110 variables on agile-eight) was too slow: 20 min into the first Monte Carlo
+#: campaign (agile-eight, 8 s runs, seed 0, load 10-14 on 2 cores) no multi-stage case had finished,
+#: and py-spy dumps about 2 min apart found both workers inside the proxqp backup call, one in the 30
+#: initial iterations of `reset`, one in a step (the previous session saw single proxqp calls of the
+#: nominal path follower run over 5 min).  A step that long fails a real-time controller anyway;
+#: OSQP's iteration limit bounds the backup's cost.
+MULTISTAGE_BACKUP_QPSOL = "osqp"
 
 
 def scenario_name(name: str, s: int) -> str:
@@ -242,6 +251,9 @@ class MultiStageNMPC(NMPC):
         Compiler flags and wall-time limit of the stacked QP data when the nominal options ask for
         compiled code (`NMPCOptions.codegen`, RTI with structured QP data, serial); default
         `MULTISTAGE_COMPILE`.  If compiling fails or times out, the QP data run in CasADi's VM.
+    backup_qpsol : {"osqp", "proxqp", "qrqp"} or None
+        Second QP solver of a failed step when the nominal controller has one (the path follower);
+        default `MULTISTAGE_BACKUP_QPSOL`; None: none.
 
     Attributes
     ----------
@@ -259,9 +271,12 @@ class MultiStageNMPC(NMPC):
 
     def __init__(self, nominal: NMPC, tree: ScenarioTree | None = None, load_margin: float | None = LOAD_MARGIN_N,
                  load_slack_weight: float = LOAD_SLACK_WEIGHT,
-                 compile_options: CompileOptions = MULTISTAGE_COMPILE) -> None:
+                 compile_options: CompileOptions = MULTISTAGE_COMPILE,
+                 backup_qpsol: str | None = MULTISTAGE_BACKUP_QPSOL) -> None:
         instance_of("MultiStageNMPC.nominal", nominal, NMPC, "built NMPC (NMPCTracking, NMPCPathFollowing, ...)")
         self.compile_options = instance_of("MultiStageNMPC.compile_options", compile_options, CompileOptions)
+        if backup_qpsol is not None:
+            one_of("MultiStageNMPC.backup_qpsol", backup_qpsol, ("osqp", "proxqp", "qrqp"))
         tree = ScenarioTree() if tree is None else tree
         instance_of("MultiStageNMPC.tree", tree, ScenarioTree)
         self.tree, self.nominal = tree, nominal
@@ -286,12 +301,13 @@ class MultiStageNMPC(NMPC):
         self._nominal_rows = self.spec.node_rows[NOMINAL_REF]
         self._backup_qp = None
         self.path_options = po = getattr(nominal, "path_options", None)
-        if self.options.mode == "rti" and getattr(nominal, "_backup_qp", None) is not None:
+        if self.options.mode == "rti" and getattr(nominal, "_backup_qp", None) is not None and backup_qpsol:
             from singletrack.mpc.nmpc.path import _BACKUP_QP_OPTIONS
+            self.path_options = replace(po, backup_qpsol=backup_qpsol)  # its name in the step's status
             qd = self.problem.qp_data
-            self._backup_qp = ca.conic("nmpc_ms_qp_backup", po.backup_qpsol,
+            self._backup_qp = ca.conic("nmpc_ms_qp_backup", backup_qpsol,
                                        {"h": qd.sparsity_out(0), "a": qd.sparsity_out(2)},
-                                       _BACKUP_QP_OPTIONS.get(po.backup_qpsol, {"error_on_fail": False}))
+                                       _BACKUP_QP_OPTIONS[backup_qpsol])
 
     # ------------------------------------------------------------------ the stacked problem
     def _build_problem(self):
