@@ -180,3 +180,92 @@ def test_compare_runs_nmpc_multistage_when_named():
     assert m["fallbacks"] == 0 and m["solve_time_median_s"] > 0
     with pytest.raises(ConfigError, match="nmpc-multistage"):
         run_case(SCENARIO, "nmpc-robust", options=o, t_final=0.06)
+
+
+def test_compile_options_reach_the_stacked_qp_data(setup, tmp_path, monkeypatch):
+    """`MultiStageNMPC.compile_options` decide how its QP data are compiled: with a usable limit they run
+    as C (the same function: the first moves equal the VM's to rounding), with a limit no compiler
+    meets they stay in CasADi's VM (a warning, not an error)."""
+    import shutil
+
+    from singletrack.codegen import CompileOptions
+
+    if shutil.which("gcc") is None and shutil.which("cc") is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("SINGLETRACK_CACHE_DIR", str(tmp_path))  # a fresh cache: the compiler really runs
+    prediction, reference, options, x0 = setup
+    tree = ScenarioTree(scenarios=[{}, {"h_b": 1.3}])
+    vm = MultiStageNMPC(NMPCTracking(prediction, reference, options), tree)
+    on = replace(options, codegen=True)
+    compiled = MultiStageNMPC(NMPCTracking(prediction, reference, on), tree,
+                              compile_options=CompileOptions(flags=("-O0",), timeout_s=600.0))
+    assert compiled.problem.codegen and not vm.problem.codegen
+    assert compiled.options.codegen  # the controller's options are the nominal's, unchanged
+    for k in range(3):
+        ua, _ = vm.step(0.02 * k, x0)
+        ub, _ = compiled.step(0.02 * k, x0)
+        # 1e-9: the same arithmetic in C and in the VM, solved exactly by qpOASES (rounding only)
+        np.testing.assert_allclose(ub, ua, rtol=0, atol=1e-9)
+    with pytest.warns(RuntimeWarning, match="virtual machine"):
+        slow = MultiStageNMPC(NMPCTracking(prediction, reference, on), tree,
+                              compile_options=CompileOptions(flags=("-O2",), timeout_s=1e-3))
+    assert not slow.problem.codegen
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(flags="-O1"), r"CompileOptions.flags = '-O1'; accepted: a tuple"),
+    (dict(flags=("O1",)), "accepted: a tuple of compiler flags"),
+    (dict(timeout_s=0.0), "CompileOptions.timeout_s = 0.0"),
+    (dict(timeout_s=float("nan")), "CompileOptions.timeout_s = nan"),
+])
+def test_compile_options_are_validated(kw, match):
+    from singletrack.codegen import CompileOptions
+
+    with pytest.raises(ConfigError, match=match):
+        CompileOptions(**kw)
+
+
+def test_multistage_compile_options_must_be_compile_options(setup):
+    with pytest.raises(ConfigError, match="MultiStageNMPC.compile_options of type float"):
+        MultiStageNMPC(_nominal(setup), ScenarioTree(scenarios=[{}, {}]), compile_options=600.0)
+
+
+def test_campaign_case_reports_a_controller_left_in_the_vm(monkeypatch, tmp_path):
+    """`closed_loop_case`'s ``codegen_fallbacks`` counts the compile warnings of the case's own build: 0
+    with a compiler, >= 1 when the compiler named by $CC does not exist (the QP data then run in the VM)."""
+    import shutil
+
+    from singletrack.analysis.campaign.cases import closed_loop_case
+
+    if shutil.which("gcc") is None and shutil.which("cc") is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("SINGLETRACK_CACHE_DIR", str(tmp_path))
+    params = {"scenario": SCENARIO, "controller": "nmpc", "t_final": 0.04, "nmpc_horizon": 4, "keep_trajectory": "none"}
+    assert closed_loop_case(params, 0).metrics["codegen_fallbacks"] == 0
+    monkeypatch.setenv("CC", "no-such-compiler-singletrack")
+    out = closed_loop_case(params, 0).metrics
+    assert out["codegen_fallbacks"] >= 1 and out["termination"] != "exception"
+
+
+def test_multistage_backup_qpsol_is_validated(setup):
+    with pytest.raises(ConfigError, match="MultiStageNMPC.backup_qpsol = 'ipopt'; accepted"):
+        MultiStageNMPC(_nominal(setup), ScenarioTree(scenarios=[{}, {}]), backup_qpsol="ipopt")
+
+
+def test_tree_of_a_path_follower_backs_up_with_osqp():
+    """The path follower's second QP solver (proxqp by default) is replaced by OSQP in its tree
+    (`MULTISTAGE_BACKUP_QPSOL`: proxqp did not return for minutes on the stacked QP); None removes it."""
+    from singletrack.mpc.nmpc import NMPCPathFollowing
+    from singletrack.mpc.nmpc.multistage import MULTISTAGE_BACKUP_QPSOL
+
+    o = CompareOptions()
+    spec = SCENARIOS["agile-eight"]
+    prediction = tire_set_motorcycle(prediction_tire(spec.tire), o)
+    options = replace(o.nmpc, horizon=4, codegen=False, init_iterations=2)
+    nominal = NMPCPathFollowing(prediction, scenario_reference("agile-eight"), options)
+    assert nominal.path_options.backup_qpsol == "proxqp" and nominal._backup_qp is not None
+    tree = MultiStageNMPC(nominal, ScenarioTree(scenarios=[{}, {"h_b": 1.2}]))
+    assert MULTISTAGE_BACKUP_QPSOL == "osqp" and tree.path_options.backup_qpsol == "osqp"
+    assert tree._backup_qp is not None and tree._backup_qp.name() == "nmpc_ms_qp_backup"
+    assert nominal.path_options.backup_qpsol == "proxqp"  # the nominal controller keeps its own
+    assert MultiStageNMPC(nominal, ScenarioTree(scenarios=[{}, {}]), backup_qpsol=None)._backup_qp is None

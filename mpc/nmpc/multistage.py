@@ -41,22 +41,27 @@ at 0.40, 3.36, 8.60 and 13.78 s) and lifted the rear wheel at 18.98 s (-12 N;
 off), so they are the tree's own.
 
 Cost: the QP has S times the nominal variables and rows.  Measured in one process against the
-nominal NMPC (``bench/multistage.py``, agile-eight, S = 7, N = 40): 99-112 ms of process CPU per RTI
-step against 12.9-13.3 ms (7.5-8.7x); the compiled QP data take ~10 min of gcc once (cached), more
-than `compile_function`'s 600 s wall limit on a loaded machine.  In CasADi's VM (``codegen=False``)
-a 20 s agile-eight run with the load bounds took 686-704 s of process CPU (load 6-19 on 2 cores),
-against 146 s for the compiled tree without them.
+nominal NMPC (``bench/multistage.py``, agile-eight, S = 7, N = 40, without the load bounds): 99-112 ms
+of process CPU per RTI step against 12.9-13.3 ms (7.5-8.7x).  The stacked QP data with the load
+bounds are 7.5 MB of C on agile-eight (4.8 MB on eight-tracking); gcc -O1 took 118 s (71 s) of CPU
+and 382 s (471 s) of wall time at load 7-9 on 2 cores, -O0 31 s (16 s) of CPU, and one evaluation
+takes 39 ms (-O1), 51 ms (-O0) or 184 ms (CasADi's VM) of CPU on agile-eight
+(``bench/multistage_compile.py``).  Under a heavier load the wall time passes `compile_function`'s
+default 600 s limit, so the tree compiles with its own `MULTISTAGE_COMPILE` (``compile_options``;
+the shared object is cached by source hash, so only the first build pays).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import replace
 
 import casadi as ca
 import numpy as np
 
-from singletrack._validate import finite, instance_of, positive
+from singletrack._validate import finite, instance_of, one_of, positive
+from singletrack.codegen import CompileOptions, compile_function
 from singletrack.errors import ConfigError
 from singletrack.models.core import Model
 from singletrack.mpc.nmpc.builder import NMPC
@@ -65,7 +70,7 @@ from singletrack.mpc.nmpc.problem import NMPCProblem, Variables
 from singletrack.mpc.nmpc.scenarios import ScenarioTree
 
 __all__ = ["MultiStageNMPC", "stack_model", "stack_problem", "scenario_name", "LOAD_MARGIN_N", "LOAD_SLACK_WEIGHT",
-           "LOAD_OUTPUTS"]
+           "LOAD_OUTPUTS", "MULTISTAGE_COMPILE", "MULTISTAGE_BACKUP_QPSOL"]
 
 #: Name of the node parameter that carries the nominal controller's reference block.
 NOMINAL_REF = "nominal_reference"
@@ -88,6 +93,21 @@ LOAD_SLACK_WEIGHT = 1.0
 #: 0-50 deg, speed 6-14 m/s, steer 0-0.05 and slip ratios within the actuator limits they differ by
 #: 1e-7 N (the coupled law's smoothing acts at its caps only).
 LOAD_MARGIN_N = 50.0
+#: How the stacked QP data are compiled (`MultiStageNMPC.compile_options`): their C source is S times
+#: the nominal's and gcc needs minutes, past `compile_function`'s default 600 s wall limit on a loaded
+#: machine; the limit here is an hour.  -O1, not -O0: on agile-eight it compiled in 118 s of CPU
+#: against 31 s, but one evaluation takes 39 ms against 51 ms, which a run of 400+ steps repays
+#: (module docstring, ``bench/multistage_compile.py``).
+MULTISTAGE_COMPILE = CompileOptions(flags=("-O1",), timeout_s=3600.0)
+#: Second QP solver of the tree when its nominal controller has one (the path follower's
+#: `PathFollowingOptions.backup_qpsol`, proxqp by default): OSQP with 20000 iterations.  proxqp on the
+#: stacked QP (5110 variables on agile-eight) was too slow: 20 min into the first Monte Carlo
+#: campaign (agile-eight, 8 s runs, seed 0, load 10-14 on 2 cores) no multi-stage case had finished,
+#: and py-spy dumps about 2 min apart found both workers inside the proxqp backup call, one in the 30
+#: initial iterations of `reset`, one in a step (the previous session saw single proxqp calls of the
+#: nominal path follower run over 5 min).  A step that long fails a real-time controller anyway;
+#: OSQP's iteration limit bounds the backup's cost.
+MULTISTAGE_BACKUP_QPSOL = "osqp"
 
 
 def scenario_name(name: str, s: int) -> str:
@@ -223,6 +243,17 @@ class MultiStageNMPC(NMPC):
     tree : ScenarioTree, optional
         Default `ScenarioTree()`: h_b, mass and tire stiffness at +-20 %, nominal and the six
         one-at-a-time extremes (7 scenarios).
+    load_margin : float or None
+        Soft bounds ``F_fz^s, F_rz^s >= load_margin`` (N) on every scenario (`LOAD_MARGIN_N`); None: none.
+    load_slack_weight : float
+        Their slack weight, 1/N^2 per s (`LOAD_SLACK_WEIGHT`).
+    compile_options : CompileOptions
+        Compiler flags and wall-time limit of the stacked QP data when the nominal options ask for
+        compiled code (`NMPCOptions.codegen`, RTI with structured QP data, serial); default
+        `MULTISTAGE_COMPILE`.  If compiling fails or times out, the QP data run in CasADi's VM.
+    backup_qpsol : {"osqp", "proxqp", "qrqp"} or None
+        Second QP solver of a failed step when the nominal controller has one (the path follower);
+        default `MULTISTAGE_BACKUP_QPSOL`; None: none.
 
     Attributes
     ----------
@@ -239,8 +270,13 @@ class MultiStageNMPC(NMPC):
     """
 
     def __init__(self, nominal: NMPC, tree: ScenarioTree | None = None, load_margin: float | None = LOAD_MARGIN_N,
-                 load_slack_weight: float = LOAD_SLACK_WEIGHT) -> None:
+                 load_slack_weight: float = LOAD_SLACK_WEIGHT,
+                 compile_options: CompileOptions = MULTISTAGE_COMPILE,
+                 backup_qpsol: str | None = MULTISTAGE_BACKUP_QPSOL) -> None:
         instance_of("MultiStageNMPC.nominal", nominal, NMPC, "built NMPC (NMPCTracking, NMPCPathFollowing, ...)")
+        self.compile_options = instance_of("MultiStageNMPC.compile_options", compile_options, CompileOptions)
+        if backup_qpsol is not None:
+            one_of("MultiStageNMPC.backup_qpsol", backup_qpsol, ("osqp", "proxqp", "qrqp"))
         tree = ScenarioTree() if tree is None else tree
         instance_of("MultiStageNMPC.tree", tree, ScenarioTree)
         self.tree, self.nominal = tree, nominal
@@ -265,14 +301,31 @@ class MultiStageNMPC(NMPC):
         self._nominal_rows = self.spec.node_rows[NOMINAL_REF]
         self._backup_qp = None
         self.path_options = po = getattr(nominal, "path_options", None)
-        if self.options.mode == "rti" and getattr(nominal, "_backup_qp", None) is not None:
+        if self.options.mode == "rti" and getattr(nominal, "_backup_qp", None) is not None and backup_qpsol:
             from singletrack.mpc.nmpc.path import _BACKUP_QP_OPTIONS
+            self.path_options = replace(po, backup_qpsol=backup_qpsol)  # its name in the step's status
             qd = self.problem.qp_data
-            self._backup_qp = ca.conic("nmpc_ms_qp_backup", po.backup_qpsol,
+            self._backup_qp = ca.conic("nmpc_ms_qp_backup", backup_qpsol,
                                        {"h": qd.sparsity_out(0), "a": qd.sparsity_out(2)},
-                                       _BACKUP_QP_OPTIONS.get(po.backup_qpsol, {"error_on_fail": False}))
+                                       _BACKUP_QP_OPTIONS[backup_qpsol])
 
     # ------------------------------------------------------------------ the stacked problem
+    def _build_problem(self):
+        """The builder's problem, its QP data compiled with `compile_options` (not the default limit)."""
+        o = self.options
+        if not (o.codegen and o.mode == "rti" and o.qp_data == "structured" and o.threads == 1
+                and o.qpsol in ("osqp", "qrqp", "qpoases", "proxqp")):  # the QP data alone are compiled
+            return super()._build_problem()
+        self.options = replace(o, codegen=False)  # built in the VM, compiled below with this tree's limit
+        try:
+            problem = super()._build_problem()
+        finally:
+            self.options = o
+        compiled = compile_function(problem.qp_data, options=self.compile_options)
+        if compiled is not None:
+            problem.qp_data, problem.codegen = compiled, True
+        return problem
+
     def _residuals(self, X, U, q):
         """The builder's rows (scenario 1's input rates among them) and the input rates of scenarios 2..S."""
         res = [super()._residuals(X, U, q)]
