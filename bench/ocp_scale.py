@@ -12,7 +12,10 @@ Radau-3, slip regularization), started from its default guess.  Cases:
   threads (`singletrack.ocp.stage_derivatives.MAP_PARALLELIZATION`);
 * ``stages-c``: the same with the stage derivatives compiled to C
   (``compile=True``; the compile time counts in the build unless the cache
-  under ``$SINGLETRACK_CACHE_DIR`` is warm: the JSON says which).
+  under ``$SINGLETRACK_CACHE_DIR`` is warm: the JSON says which);
+* a ``-rate`` suffix (``stages-c-rate``, ``stages-rate``): the same with the
+  collocation rows divided by h (``ManeuverOptions(residual="rate")``,
+  `singletrack.ocp.transcription.TranscriptionOptions.residual`).
 
 Every case runs in a fresh interpreter, itself started by a small watcher
 process that reads ``resource.getrusage(RUSAGE_CHILDREN).ru_maxrss`` after
@@ -67,7 +70,9 @@ def case(kind: str, N: int, solver: str, max_iter: int, ipopt: dict | None = Non
 
     t0 = time.perf_counter()
     c0 = time.process_time()
-    ocp, _, guess = build_maneuver("agile-eight-laptime", ManeuverOptions(N=N))
+    residual = "rate" if kind.endswith("-rate") else "difference"
+    kind = kind.removesuffix("-rate")
+    ocp, _, guess = build_maneuver("agile-eight-laptime", ManeuverOptions(N=N, residual=residual))
     cache_before = _ocp_objects(cache_dir())
     builder = "expanded" if kind == "expanded" else "stages"
     opts = {"max_iter": max_iter, **(ipopt or {})}
@@ -82,7 +87,7 @@ def case(kind: str, N: int, solver: str, max_iter: int, ipopt: dict | None = Non
     cache_after = _ocp_objects(cache_dir())
     it = max(int(res.iterations), 1)
     t_proc = float(res.stats.get("t_proc_solve", float("nan")))
-    return dict(case=kind, N=N, solver=solver, ipopt=ipopt or {}, status=res.status.name, iterations=int(res.iterations),
+    return dict(case=kind + ("-rate" if residual == "rate" else ""), N=N, solver=solver, ipopt=ipopt or {}, status=res.status.name, iterations=int(res.iterations),
                 lap_time_s=float(res.cost), build_s=total - res.solve_time_s,
                 build_cpu_s=cpu_total - t_proc, solve_wall_s=res.solve_time_s, solve_cpu_s=t_proc,
                 cpu_per_iter_s=t_proc / it, wall_per_iter_s=res.solve_time_s / it,

@@ -60,6 +60,17 @@ class TranscriptionOptions:
         RK4 steps per interval (multiple shooting).
     abstol, reltol : float
         CVODES tolerances (multiple shooting).
+    residual : {"difference", "rate"}
+        How the collocation equations (Radau, Hermite-Simpson) are written as
+        rows: ``"difference"`` (default) ``sum_r C[r, j] X_r - h f(z_j, u) = 0``,
+        rows of size O(h) whose Jacobian is O(1) in the states and O(h) in the
+        controls; ``"rate"`` the same rows divided by ``h``,
+        ``sum_r C[r, j] X_r / h - f(z_j, u) = 0`` (O(1/h) in the states, O(1)
+        in the controls).  The NLP's feasible set and optimum are the same; the
+        rows' multipliers are divided by h and Ipopt's path changes.  With
+        ``"difference"`` MUMPS' threshold pivoting degenerates on the agile-eight lap
+        from N = 400 (1.7 million delayed pivots in one factorization; ``"rate"``:
+        see docs/reproduction.md, "OCP at scale, sixth session").
     """
 
     method: Method = "radau"
@@ -68,9 +79,11 @@ class TranscriptionOptions:
     substeps: int = 1
     abstol: float = 1e-10
     reltol: float = 1e-10
+    residual: Literal["difference", "rate"] = "difference"
 
     def __post_init__(self) -> None:
         one_of("TranscriptionOptions.method", self.method, _METHODS)
+        one_of("TranscriptionOptions.residual", self.residual, ("difference", "rate"))
         integer("TranscriptionOptions.degree", self.degree, minimum=1, maximum=9)
         one_of("TranscriptionOptions.integrator", self.integrator, ("rk4", "cvodes"))
         integer("TranscriptionOptions.substeps", self.substeps, minimum=1)
@@ -79,11 +92,12 @@ class TranscriptionOptions:
 
     @property
     def label(self) -> str:
+        rate = "-rate" if self.residual == "rate" and self.method != "multiple-shooting" else ""
         if self.method == "radau":
-            return f"radau{self.degree}"
+            return f"radau{self.degree}{rate}"
         if self.method == "multiple-shooting":
             return f"ms-{self.integrator}" + (f"x{self.substeps}" if self.integrator == "rk4" else "")
-        return "hermite-simpson"
+        return f"hermite-simpson{rate}"
 
 
 @dataclass(frozen=True)
@@ -164,6 +178,8 @@ def build_interval(options: TranscriptionOptions, f: ca.Function, lagrange: ca.F
     H = ca.SX.sym("h")
     Lf = lagrange if lagrange is not None else ca.Function("L0", [X, U, P], [ca.SX(0)])
     inv_scale = ca.DM(1.0 / np.asarray(x_scale, dtype=float))
+    # "rate": the collocation rows divided by h (TranscriptionOptions.residual)
+    row = (lambda r: r / H) if options.residual == "rate" else (lambda r: r)
     m = options.method
     if m == "radau":
         d = options.degree
@@ -175,7 +191,7 @@ def build_interval(options: TranscriptionOptions, f: ca.Function, lagrange: ca.F
             xp = sum(C[r, j] * Xs[r] for r in range(d + 1))
             res.append((xp - H * f(Xs[j], U, P)) * inv_scale)
             quad += B[j] * H * Lf(Xs[j], U, P)
-        step = ca.Function("radau_step", [X, U, Z, H, P], [Xs[d], ca.vertcat(*res), quad],
+        step = ca.Function("radau_step", [X, U, Z, H, P], [Xs[d], row(ca.vertcat(*res)), quad],
                            ["x", "u", "z", "h", "p"], ["x_end", "residual", "quad"])
         pts = ca.Function("radau_points", [X, Z], [ca.horzcat(*Xs[:d])])
         return IntervalScheme(nx * d, nx * d, step, pts, tau[:d].copy(), tau[1:].copy())
@@ -186,7 +202,7 @@ def build_interval(options: TranscriptionOptions, f: ca.Function, lagrange: ca.F
         r1 = (xe - X - H / 6 * (fk + 4 * fm + fe)) * inv_scale
         r2 = (xm - (X + xe) / 2 - H / 8 * (fk - fe)) * inv_scale
         quad = H / 6 * (Lf(X, U, P) + 4 * Lf(xm, U, P) + Lf(xe, U, P))
-        step = ca.Function("hs_step", [X, U, Z, H, P], [xe, ca.vertcat(r1, r2), quad],
+        step = ca.Function("hs_step", [X, U, Z, H, P], [xe, row(ca.vertcat(r1, r2)), quad],
                            ["x", "u", "z", "h", "p"], ["x_end", "residual", "quad"])
         pts = ca.Function("hs_points", [X, Z], [ca.horzcat(X, xm)])
         return IntervalScheme(2 * nx, 2 * nx, step, pts, np.array([0.0, 0.5]), np.array([0.5, 1.0]))

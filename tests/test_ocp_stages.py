@@ -97,3 +97,34 @@ def test_stage_derivatives_equal_casadi_ad_periodic(N):
 def test_stage_derivatives_equal_casadi_ad_agile_eight():
     ocp, _, _ = build_maneuver("agile-eight-laptime", ManeuverOptions(N=4))
     _check_derivatives(ocp)
+
+
+@pytest.mark.parametrize("method", ["radau", "hermite-simpson"])
+def test_rate_residual_is_the_difference_residual_over_h(method):
+    # TranscriptionOptions.residual = "rate": the collocation rows divided by h, nothing else changes
+    diff = min_time_di(1.3, 5, TranscriptionOptions(method=method))
+    rate = min_time_di(1.3, 5, TranscriptionOptions(method=method, residual="rate"))
+    a, b = build_staged(diff), build_staged(rate)
+    w = np.random.default_rng(3).uniform(0.5, 1.5, a["nlp"]["x"].numel())
+    ga, gb = (np.array(ca.Function("g", [pc["nlp"]["x"]], [pc["nlp"]["g"]])(w)).ravel() for pc in (a, b))
+    nx, nxs, nres = diff.model.nx, a["nxs"], a["scheme"].n_residual
+    nw = nxs + diff.model.nu + a["nz"]
+    stage = nxs + a["ng"][0]  # rows per interval: the gap, then the residuals (no path rows here)
+    for k in range(5):
+        h = w[k * nw + nx] * a["wscale"][k * nw + nx] / 5  # h_k = T_k / N, T_k the stage's copy of T
+        r = slice(k * stage + nxs, k * stage + nxs + nres)
+        # the same expression divided by h: rounding only
+        np.testing.assert_allclose(gb[r], ga[r] / h, rtol=1e-12, atol=1e-12)
+        gap = slice(k * stage, k * stage + nxs)
+        np.testing.assert_array_equal(gb[gap], ga[gap])
+
+
+def test_rate_residual_reaches_the_same_optimum():
+    a = min_time_di(1.3, 20, TranscriptionOptions()).solve("ipopt", {"tol": 1e-12})
+    b = min_time_di(1.3, 20, TranscriptionOptions(residual="rate")).solve("ipopt", {"tol": 1e-12})
+    assert a.success and b.success
+    assert b.transcription == "radau3-rate"
+    # the same NLP feasible set and cost, solved to tol 1e-12: the optima agree to 1e-9 (closed form 2 sqrt(1.3))
+    assert b.t_final == pytest.approx(a.t_final, rel=1e-9)
+    assert b.t_final == pytest.approx(2 * np.sqrt(1.3), rel=1e-6)
+    np.testing.assert_allclose(b.x, a.x, atol=1e-7)

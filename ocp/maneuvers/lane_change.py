@@ -210,7 +210,8 @@ def build_lane_change(options: ManeuverOptions, lc: LaneChange | None = None, *,
     v_g = options.v_guess or 12.0
     T_g = lc.length / v_g
     ocp = OCP(md, options.N, t_final=None, t_final_bounds=(0.2 * T_g, 5.0 * T_g), t_final_guess=T_g,
-              transcription=TranscriptionOptions(method=options.transcription, degree=options.degree),
+              transcription=TranscriptionOptions(method=options.transcription, degree=options.degree,
+                                                residual=options.residual),
               x_scale={"X": lc.length, "Y": lc.offset, "v_rx": 10.0, "phi_b": 0.5, "sigma": 0.2})
     phi_max, steer_max = math.radians(options.phi_max_deg), math.radians(options.steer_max_deg)
     ocp.set_state_bounds(phi_b=(-phi_max, phi_max), v_rx=(options.v_min, math.inf),

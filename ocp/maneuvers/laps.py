@@ -217,7 +217,8 @@ def build_maneuver(name: str, options: ManeuverOptions | None = None, *, trackin
     v_g = options.v_guess or guess_speed(tr, md)
     T_g = path_len / v_g
     ocp = OCP(md, options.N, t_final=tracking_time, t_final_bounds=(0.2 * T_g, 5.0 * T_g), t_final_guess=T_g,
-              transcription=TranscriptionOptions(method=options.transcription, degree=options.degree),
+              transcription=TranscriptionOptions(method=options.transcription, degree=options.degree,
+                                                residual=options.residual),
               x_scale=dict(LAP_X_SCALE, tau=tau_end),
               u_scale={"nu": tau_end / T_g, "lambda_fs": 0.05, "lambda_rs": 0.05})
     phi_max, steer_max = math.radians(options.phi_max_deg), math.radians(options.steer_max_deg)
@@ -283,7 +284,8 @@ def _build_lap_spatial(name: str, options: ManeuverOptions, load_margin: float =
     v_g = options.v_guess or guess_speed(tr, base)
     T_g = tr.path().length / v_g
     ocp = OCP(sm, options.N, t_final=tau_end,
-              transcription=TranscriptionOptions(method=options.transcription, degree=options.degree),
+              transcription=TranscriptionOptions(method=options.transcription, degree=options.degree,
+                                                residual=options.residual),
               x_scale={"e_n": 1.0, "e_psi": 0.2, "v_rx": 10.0, "phi_b": 0.5, "sigma": 0.2, "t": T_g,
                        "tau": tau_end},
               u_scale={"lambda_fs": 0.05, "lambda_rs": 0.05})

@@ -26,6 +26,10 @@ class ManeuverOptions:
     transcription : {"radau", "hermite-simpson", "multiple-shooting"}
     degree : int
         Radau degree.
+    residual : {"difference", "rate"}
+        The collocation rows' form (`singletrack.ocp.transcription.TranscriptionOptions.residual`):
+        ``"rate"`` divides them by the interval length, which keeps MUMPS' factorization
+        linear in N on fine meshes (docs/reproduction.md, "OCP at scale, sixth session").
     solver : {"ipopt", "fatrop", "sqpmethod"}
     corridor : float
         Half width w of the corridor about the curve, m (> 0).
@@ -118,6 +122,7 @@ class ManeuverOptions:
     N: int = 40
     transcription: str = "radau"
     degree: int = 3
+    residual: str = "difference"
     solver: str = "ipopt"
     corridor: float = 1.5
     phi_max_deg: float = 55.0
@@ -160,4 +165,4 @@ class ManeuverOptions:
             positive(f"ManeuverOptions.{name}", getattr(self, name))
         nonnegative("ManeuverOptions.slip_regularization", self.slip_regularization)
         in_range("ManeuverOptions.load_loop_margin", self.load_loop_margin, 0.0, 1.0, closed=(False, False))
-        TranscriptionOptions(method=self.transcription, degree=self.degree)
+        TranscriptionOptions(method=self.transcription, degree=self.degree, residual=self.residual)
