@@ -21,7 +21,9 @@ Usage::
     python bench/ocp_mumps.py 200 400 400:mumps_pivot_order=5 400:mumps_pivtol=0 400:residual=rate
 
 (``residual=rate`` is not an Ipopt option: the collocation rows divided by h,
-``ManeuverOptions(residual="rate")``.)
+``ManeuverOptions(residual="rate")``.)  With ``mumps_print_level=4`` (and
+``--max-iter 0``: the output is ~9 MB per 100 intervals) the range of MUMPS'
+MC64 scaling is reported too (`mc64_duals`).
 
 writes bench/results/ocp_mumps.json after every case.
 """
@@ -70,6 +72,24 @@ def parse(stdout: str) -> list[dict]:
                 row[key] = _float(m.group(1)) if m else None
         out.append(row)
     return out
+
+
+def mc64_duals(stdout: str) -> dict | None:
+    """The range of MUMPS' maximum-product matching duals (``mumps_print_level >= 4`` prints them as DW).
+
+    MC64 (ICNTL(6) = 5, "maximize product diagonal and scale") returns the dual
+    variables ``u`` (rows) and ``v`` (columns) of the matching, in natural logarithms;
+    its scaling factors are ``exp(u_i)``, ``exp(v_j)`` and the symmetric scaling
+    ``exp((u_i + v_i) / 2)``.  Returned: min and max of ``(u + v) / 2`` in decades (log10).
+    """
+    if "DW(M+1:M+N)" not in stdout:
+        return None
+    i, j = stdout.index("DW(1:M)"), stdout.index("DW(M+1:M+N)")
+    num = re.compile(r"-?\d+\.\d+(?:[DE][+-]?\d+)?")
+    u = [_float(x) for x in num.findall(stdout[i + 7:j])]
+    v = [_float(x) for x in num.findall(stdout[j + 11:j + 11 + (j - i) + 2000])][:len(u)]
+    s = [(a + b) / 2 / 2.302585092994046 for a, b in zip(u, v)]
+    return {"n": len(u), "u_min": min(u), "v_max": max(v), "sym_log10_min": min(s), "sym_log10_max": max(s)}
 
 
 def case(N: int, opts: dict, max_iter: int) -> dict:
@@ -123,7 +143,7 @@ def main(argv=None) -> list:
             stdout = e.stdout.decode() if isinstance(e.stdout, bytes) else (e.stdout or "")
             rc = "timeout"
         row = dict(N=int(n), options=opts, rc=rc, wall_s=time.perf_counter() - t0, cap_s=a.cap,
-                   load1=os.getloadavg()[0], factorizations=parse(stdout))
+                   load1=os.getloadavg()[0], factorizations=parse(stdout), mc64=mc64_duals(stdout))
         js = [ln for ln in stdout.splitlines() if ln.startswith("{")]
         if js:
             row.update(json.loads(js[-1]))
@@ -134,7 +154,8 @@ def main(argv=None) -> list:
         print(json.dumps({k: row.get(k) for k in ("N", "options", "rc", "ipopt_cpu_s", "build_cpu_s", "iterations")}
                          | {"delayed": [x["delayed"] for x in f], "max_front": [x["max_front"] for x in f],
                             "ops": [x["ops"] for x in f], "fact_s": [x["time_s"] for x in f],
-                            "failed_workspace": sum(x["failed_workspace"] for x in f)}), flush=True)
+                            "failed_workspace": sum(x["failed_workspace"] for x in f), "mc64": row["mc64"]}),
+              flush=True)
     return rows
 
 
