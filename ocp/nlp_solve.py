@@ -38,7 +38,7 @@ from singletrack.ocp.stages import build_staged, check_bounds, variable_bounds
 from singletrack.ocp.verification import VerifyOptions, check_result
 from singletrack.status import SolveStatus
 
-__all__ = ["solve_ocp", "ocp_pieces", "WARM_IPOPT"]
+__all__ = ["solve_ocp", "ocp_pieces", "WARM_IPOPT", "LONG_MESH_INTERVALS"]
 
 
 def ocp_pieces(ocp, builder: str = "stages", compile: bool = False) -> dict:
@@ -56,6 +56,17 @@ def ocp_pieces(ocp, builder: str = "stages", compile: bool = False) -> dict:
 WARM_IPOPT = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-9, "warm_start_mult_bound_push": 1e-9,
               "mu_init": 1e-6, "mu_strategy": "adaptive"}
 
+#: From this many intervals Ipopt's MUMPS runs without its MC64 scaling (``mumps_scaling = 0``) unless
+#: the caller sets ``mumps_scaling`` or another ``linear_solver``.  MC64 scales the KKT matrix once by a
+#: matching's duals, and along a chain of mesh intervals those grow linearly: on agile-eight-laptime
+#: the symmetric factors reach 10^+-64 at N = 100, 10^+-128 at 200 and 10^+-255 at 400, so a pivot
+#: (a product of two factors) leaves the double range (10^+-308) from about N = 240.  At N = 400 the
+#: default then made 1.7 million delayed pivots and did not finish one iteration in 5.5 min CPU; with
+#: the scaling off it factors once per iteration and N = 400 and 1000 solve (docs/reproduction.md,
+#: "OCP at scale, sixth session").  Below this N the default is kept: switching changes Ipopt's path
+#: and, on the non-convex laps, the local optimum reached (2e-6 at N = 40).
+LONG_MESH_INTERVALS = 240
+
 
 def _solver_options(ocp, pc, solver, options, verbose, warm, expand):
     """CasADi nlpsol options for ``solver``; a string instead when this CasADi build cannot run it."""
@@ -66,6 +77,8 @@ def _solver_options(ocp, pc, solver, options, verbose, warm, expand):
         ipopt = {"print_level": 5 if verbose else 0, "sb": "yes"}
         if warm:
             ipopt.update(WARM_IPOPT)
+        if ocp.N >= LONG_MESH_INTERVALS and options.get("linear_solver", "mumps") == "mumps":
+            ipopt["mumps_scaling"] = 0  # overridden by an explicit mumps_scaling in ``options``
         ipopt.update(options)
         opts = {"ipopt": ipopt, "print_time": False, "expand": expand}
         if pc.get("derivatives"):
