@@ -17,8 +17,9 @@ parameter), `doa` (DOA sampling in chunks of initial states, with its registry o
 Scaling out: start ``dask scheduler`` on one machine and ``dask worker tcp://HOST:8786
 --nthreads 1 --nworkers N`` on each machine with singletrack installed, then pass
 ``--scheduler tcp://HOST:8786``.  Start the scheduler with
-``DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=1`` to get the local cluster's rule for a case
-that kills its worker (retried once, then recorded as failed).
+``DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=0`` to get the local cluster's rule for a case
+that kills its worker: the engine (`chunks`) counts the deaths itself and runs such a case once more,
+alone, then records it as failed (with dask's own retries on top it could run up to 4 times).
 """
 
 from singletrack.analysis.campaign.cases import closed_loop_case, compare_options, load_dataset_bytes, probe_case
