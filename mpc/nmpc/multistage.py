@@ -61,7 +61,7 @@ import casadi as ca
 import numpy as np
 
 from singletrack._validate import finite, instance_of, one_of, positive
-from singletrack.codegen import CompileOptions, compile_function
+from singletrack.codegen import CompileOptions
 from singletrack.errors import ConfigError
 from singletrack.models.core import Model
 from singletrack.mpc.nmpc.builder import NMPC
@@ -310,22 +310,6 @@ class MultiStageNMPC(NMPC):
                                        _BACKUP_QP_OPTIONS[backup_qpsol])
 
     # ------------------------------------------------------------------ the stacked problem
-    def _build_problem(self):
-        """The builder's problem, its QP data compiled with `compile_options` (not the default limit)."""
-        o = self.options
-        if not (o.codegen and o.mode == "rti" and o.qp_data == "structured" and o.threads == 1
-                and o.qpsol in ("osqp", "qrqp", "qpoases", "proxqp")):  # the QP data alone are compiled
-            return super()._build_problem()
-        self.options = replace(o, codegen=False)  # built in the VM, compiled below with this tree's limit
-        try:
-            problem = super()._build_problem()
-        finally:
-            self.options = o
-        compiled = compile_function(problem.qp_data, options=self.compile_options)
-        if compiled is not None:
-            problem.qp_data, problem.codegen = compiled, True
-        return problem
-
     def _residuals(self, X, U, q):
         """The builder's rows (scenario 1's input rates among them) and the input rates of scenarios 2..S."""
         res = [super()._residuals(X, U, q)]

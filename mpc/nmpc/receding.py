@@ -79,6 +79,10 @@ class RecedingHorizonController:
     `_finish_step`; optionally `_node0`, `_rti_step`, `_initial_control`, `_measured_state`.
     """
 
+    #: Flags and limit of the QP data's C compile (`singletrack.codegen.CompileOptions`); None:
+    #: `compile_function`'s defaults.  A subclass with a larger QP sets its own (`MultiStageNMPC`).
+    compile_options = None
+
     #: Rows of the per-node block of the parameter vector ``q`` (references); ``q`` is that block
     #: for nodes 0..N, column by column, then the previous control (nu).
     n_ref: int = 0
@@ -193,7 +197,7 @@ class RecedingHorizonController:
             regularization=o.regularization, qp_tolerance=o.qp_tolerance, max_cpu_time=o.max_cpu_time,
             hessian=o.resolved_hessian, qp_data=o.qp_data, codegen=o.codegen, hpipm_options=dict(o.hpipm_options),
             stage_jacobian=self._dynamics_jacobian() if structured else None, n_stage_p=self._n_stage_p,
-            threads=o.threads if structured else 1)
+            threads=o.threads if structured else 1, compile_options=self.compile_options)
 
     # ------------------------------------------------------------------ plans and parameters
     def _pack(self, node0: np.ndarray, ref: np.ndarray) -> np.ndarray:

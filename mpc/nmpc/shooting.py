@@ -153,6 +153,9 @@ class MultipleShootingProblem:
     codegen : bool
         Compile the structured QP data to C (`singletrack.codegen.compile_function`); falls
         back to CasADi's VM without a compiler.  Attribute ``codegen`` tells which one runs.
+    compile_options : singletrack.codegen.CompileOptions, optional
+        Flags and wall-time limit of that compile (default: `compile_function`'s), e.g. the
+        scenario tree's longer limit (`singletrack.mpc.nmpc.multistage.MULTISTAGE_COMPILE`).
     n_stage_p : int
         Stage parameters: the last ``n_stage_p`` entries of ``q`` (e.g. the model's parameters as
         runtime values) are passed to ``step``, ``stage_jacobian`` and ``path_constraints`` as one
@@ -170,7 +173,8 @@ class MultipleShootingProblem:
                  qpsol: str = "osqp", max_iter: int = 200, regularization: float = 0.0, qp_tolerance: float = 1e-6,
                  max_cpu_time: float = 0.0, hessian: str = "auto", qp_data: str = "structured",
                  stage_jacobian: ca.Function | None = None, codegen: bool = False,
-                 hpipm_options: dict | None = None, n_stage_p: int = 0, threads: int = 1) -> None:
+                 hpipm_options: dict | None = None, n_stage_p: int = 0, threads: int = 1,
+                 compile_options=None) -> None:
         one_of("MultipleShootingProblem.qp_data", qp_data, ("structured", "monolithic"))
         if not 0 <= n_stage_p <= nq:
             raise ConfigError(f"MultipleShootingProblem.n_stage_p = {n_stage_p!r}; accepted: 0..nq = {nq}")
@@ -258,7 +262,7 @@ class MultipleShootingProblem:
                     self.codegen = self._pieces_compiled
                 elif codegen and self.lifted is None:  # with HPIPM this is the backup QP's data only
                     from singletrack.codegen import compile_function
-                    compiled = compile_function(fast)
+                    compiled = compile_function(fast, options=compile_options)
                     if compiled is not None:
                         self.qp_data, self.codegen = compiled, True
                 Asp = fast.sparsity_out(2)
